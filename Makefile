@@ -1,0 +1,33 @@
+# Two commands do everything on a fresh machine: `make demo` and `make test`.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: all demo test lint .venv clean
+all: test
+
+# `make .venv` alone: create the virtual environment if missing and install the project with
+# its test extra. Re-installs only when pyproject.toml changes, so repeated runs are quick.
+.venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/jaxshape demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check jaxshape tests benchmarks
+
+# pytest exits 5 when it collected no test: treat that as a failure, never a pass.
+test: lint
+	$(BIN)/python -m pytest --nbmake -q; code=$$?; \
+	if [ $$code -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
+	exit $$code
+
+clean:
+	rm -rf $(VENV) jaxshape-demo .pytest_cache

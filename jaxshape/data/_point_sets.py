@@ -1,0 +1,198 @@
+"""Two-dimensional 'shape spaces' of Heap (1998), §4.4.2, Fig. 4.15: a thick circle and a thick U.
+
+Each generator returns training points drawn uniformly (by area) from a band of finite
+thickness, and test points drawn uniformly from a box round it, to be constrained by a model
+(HPDM or constraint surface). Each band comes with its exact signed distance (negative
+inside), so a benchmark can score where the constrained test points land. These are abstract
+2D parameter spaces, not images: the U opens towards +y as plotted with y up.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float, Real
+
+from .._validation import as_float_array, check_key, check_positive_float, check_positive_int
+
+
+class PointSet(NamedTuple):
+    """Training and test points of a 2D shape space (Heap 1998, §4.4.2).
+
+    **Fields:**
+    - `train`: `(n, 2)` points uniform in the band.
+    - `test`: `(m, 2)` points uniform in a box round it.
+    """
+
+    train: Float[Array, "n 2"]
+    test: Float[Array, "m 2"]
+
+
+def _check_band(radius, thickness) -> tuple[float, float]:
+    radius = check_positive_float(radius, "radius")
+    thickness = check_positive_float(thickness, "thickness")
+    if thickness >= 2.0 * radius:
+        raise ValueError(
+            f"thickness: expected less than 2 * radius = {2.0 * radius}, got {thickness}"
+        )
+    return radius, thickness
+
+
+def _uniform_box(key, n: int, low, high):
+    low = jnp.asarray(low, dtype=jnp.float32)
+    high = jnp.asarray(high, dtype=jnp.float32)
+    return jax.random.uniform(key, (n, 2), minval=low, maxval=high)
+
+
+def _annulus_sector(key, n: int, r_in: float, r_out: float, theta_low: float, theta_high: float):
+    """`n` points uniform by area in an annular sector (area-correct radius: `sqrt` of U)."""
+    k_r, k_theta = jax.random.split(key)
+    r = jnp.sqrt(jax.random.uniform(k_r, (n,), minval=r_in**2, maxval=r_out**2))
+    theta = jax.random.uniform(k_theta, (n,), minval=theta_low, maxval=theta_high)
+    return jnp.stack([r * jnp.cos(theta), r * jnp.sin(theta)], axis=-1)
+
+
+def thick_circle(
+    key,
+    n_train: int = 500,
+    n_test: int = 500,
+    radius: Real[ArrayLike, ""] = 1.0,
+    thickness: Real[ArrayLike, ""] = 0.3,
+) -> PointSet:
+    """A circle of finite thickness as a 2D shape space (Heap 1998, §4.4.2, Fig. 4.15).
+
+    Training points are uniform by area in the annulus `|‖p‖ - radius| <= thickness / 2`;
+    test points are uniform in the square of half-side `1.5 * radius` centred at the origin.
+
+    **Arguments:**
+    - `key`: a `jax.random` key.
+    - `n_train`, `n_test`: numbers of training and test points.
+    - `radius`: radius of the circle's centre line (`> 0`).
+    - `thickness`: width of the band (`0 < thickness < 2 * radius`).
+
+    **Returns:** a `PointSet(train (n_train, 2), test (n_test, 2))`.
+    """
+    key = check_key(key, "key")
+    n_train = check_positive_int(n_train, "n_train")
+    n_test = check_positive_int(n_test, "n_test")
+    radius, thickness = _check_band(radius, thickness)
+    k_train, k_test = jax.random.split(key)
+    half = thickness / 2
+    train = _annulus_sector(k_train, n_train, radius - half, radius + half, 0.0, 2 * math.pi)
+    test = _uniform_box(k_test, n_test, -1.5 * radius, 1.5 * radius)
+    return PointSet(train, test)
+
+
+def thick_circle_distance(
+    points: Real[ArrayLike, "*batch 2"],
+    radius: Real[ArrayLike, ""] = 1.0,
+    thickness: Real[ArrayLike, ""] = 0.3,
+) -> Float[Array, "*batch"]:
+    """Signed distance from points to the thick circle of `thick_circle` (negative inside).
+
+    `d(p) = |‖p‖ - radius| - thickness / 2`, exact. Pure and jit-able.
+
+    **Arguments:**
+    - `points`: `(..., 2)` points.
+    - `radius`, `thickness`: the band, as for `thick_circle`.
+
+    **Returns:** `(...)` signed distances.
+    """
+    points = as_float_array(points, "points")
+    return jnp.abs(jnp.linalg.norm(points, axis=-1) - radius) - thickness / 2
+
+
+def _u_bounds(radius: float, thickness: float, arm_length: float):
+    half = thickness / 2
+    low = (-radius - half, -radius - half)
+    high = (radius + half, arm_length + half)
+    return low, high
+
+
+def thick_u(
+    key,
+    n_train: int = 500,
+    n_test: int = 500,
+    radius: Real[ArrayLike, ""] = 1.0,
+    thickness: Real[ArrayLike, ""] = 0.3,
+    arm_length: Real[ArrayLike, ""] = 1.5,
+) -> PointSet:
+    """A 'U' of finite thickness as a 2D shape space (Heap 1998, §4.4.2, Fig. 4.15).
+
+    The U's centre line is the lower half of the circle of `radius` about the origin joined to
+    two parallel arms `x = ±radius`, `0 <= y <= arm_length`; the band is every point within
+    `thickness / 2` of it (so the arm ends are round caps). Training points are uniform by
+    area in the band (a mixture of its half-annulus, two arm strips and two caps, weighted by
+    area); test points are uniform in the band's bounding box enlarged 1.5 times about its
+    centre.
+
+    **Arguments:**
+    - `key`: a `jax.random` key.
+    - `n_train`, `n_test`: numbers of training and test points.
+    - `radius`: half the distance between the arms' centre lines (`> 0`).
+    - `thickness`: width of the band (`0 < thickness < 2 * radius`).
+    - `arm_length`: length of each straight arm (`>= 0`).
+
+    **Returns:** a `PointSet(train (n_train, 2), test (n_test, 2))`.
+    """
+    key = check_key(key, "key")
+    n_train = check_positive_int(n_train, "n_train")
+    n_test = check_positive_int(n_test, "n_test")
+    radius, thickness = _check_band(radius, thickness)
+    arm_length = check_positive_float(arm_length, "arm_length", allow_zero=True)
+    half = thickness / 2
+    k_part, k_bend, k_strip, k_cap, k_test = jax.random.split(key, 5)
+
+    # Disjoint pieces: half-annulus (y < 0), left/right strips (0 <= y <= L), caps (y > L).
+    areas = [math.pi * radius * thickness, thickness * arm_length, thickness * arm_length]
+    areas += [math.pi * half**2 / 2, math.pi * half**2 / 2]
+    log_p = jnp.log(jnp.asarray(areas, dtype=jnp.float32) / sum(areas))
+    part = jax.random.categorical(k_part, log_p, shape=(n_train,))
+
+    bend = _annulus_sector(k_bend, n_train, radius - half, radius + half, math.pi, 2 * math.pi)
+    strip = jax.random.uniform(
+        k_strip, (n_train, 2), minval=jnp.array([-half, 0.0]), maxval=jnp.array([half, arm_length])
+    )
+    cap = _annulus_sector(k_cap, n_train, 0.0, half, 0.0, math.pi) + jnp.array([0.0, arm_length])
+    left = jnp.array([-radius, 0.0])
+    right = jnp.array([radius, 0.0])
+    candidates = jnp.stack([bend, strip + left, strip + right, cap + left, cap + right])
+    train = jnp.take_along_axis(candidates, part[None, :, None], axis=0)[0]
+
+    low, high = _u_bounds(radius, thickness, arm_length)
+    centre = [(lo + hi) / 2 for lo, hi in zip(low, high)]
+    box_low = [c + 1.5 * (lo - c) for c, lo in zip(centre, low)]
+    box_high = [c + 1.5 * (hi - c) for c, hi in zip(centre, high)]
+    test = _uniform_box(k_test, n_test, box_low, box_high)
+    return PointSet(train, test)
+
+
+def thick_u_distance(
+    points: Real[ArrayLike, "*batch 2"],
+    radius: Real[ArrayLike, ""] = 1.0,
+    thickness: Real[ArrayLike, ""] = 0.3,
+    arm_length: Real[ArrayLike, ""] = 1.5,
+) -> Float[Array, "*batch"]:
+    """Signed distance from points to the thick U of `thick_u` (negative inside).
+
+    `d(p) = dist(p, C) - thickness / 2` with `C` the U's centre line: exact, since the band is
+    the set of points within `thickness / 2` of `C`. Pure and jit-able.
+
+    **Arguments:**
+    - `points`: `(..., 2)` points.
+    - `radius`, `thickness`, `arm_length`: the band, as for `thick_u`.
+
+    **Returns:** `(...)` signed distances.
+    """
+    points = as_float_array(points, "points")
+    x, y = points[..., 0], points[..., 1]
+    along = y - jnp.clip(y, 0.0, arm_length)
+    to_left = jnp.hypot(x + radius, along)
+    to_right = jnp.hypot(x - radius, along)
+    # Below y = 0 the nearest point of the lower half-circle is the radial projection; above
+    # it the nearest arc points are its ends, which belong to the arms already.
+    to_bend = jnp.where(y <= 0, jnp.abs(jnp.hypot(x, y) - radius), jnp.inf)
+    return jnp.minimum(jnp.minimum(to_left, to_right), to_bend) - thickness / 2

@@ -1,0 +1,194 @@
+"""Model accuracy and specificity (Heap 1998, §4.4.1, eqs 4.8-4.10) and variance captured
+(§3.4.1, Fig 3.6)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._validation import ArrayIn, check_key, check_points, check_positive_float, check_positive_int
+from ..geometry import align_shapes
+from ..models import PDM, AbstractShapeModel, PolynomialPDM
+from ._nearest import nearest_neighbours
+
+
+class Accuracy(NamedTuple):
+    """`percent` is D̂ (eq. 4.9); `displacement` is D (eq. 4.8, model-frame units);
+    `model_size` the mean height of the test shapes; `per_shape` each shape's mean landmark
+    displacement."""
+
+    percent: Float[Array, ""]
+    displacement: Float[Array, ""]
+    model_size: Float[Array, ""]
+    per_shape: Float[Array, " L"]
+
+
+class Specificity(NamedTuple):
+    """`error` is the `percentile`-th percentile of the distances `t_e` (eq. 4.10) from
+    constrained random points to the nearest ground-truth shape, in global PCA space;
+    `distances` are all the `t_e`; `constrained` the constrained points `b'_e`."""
+
+    error: Float[Array, ""]
+    distances: Float[Array, " L"]
+    constrained: Float[Array, "L t"]
+
+
+def _height(shapes):
+    y = shapes[..., 1]
+    return jnp.max(y, axis=-1) - jnp.min(y, axis=-1)
+
+
+def accuracy(
+    model: AbstractShapeModel, test_shapes: ArrayIn, *, align: bool = True
+) -> Accuracy:
+    """Model accuracy: how far constraining moves *valid* unseen shapes (§4.4.1).
+
+    Each test shape is aligned onto the model's mean (weighted least-squares similarity,
+    unless `align=False`), constrained (`model.project`) and its mean landmark displacement
+    taken (eq. 4.8); D̂ expresses the average as a percentage of the average model size,
+    the height `max_i y_i - min_i y_i` of the aligned test shapes (eq. 4.9).
+    """
+    test_shapes = check_points(
+        test_shapes, "test_shapes", rank=3, dims=(model.n_dims,), n_landmarks=model.n_landmarks
+    )
+    return _accuracy(model, test_shapes, align)
+
+
+@jax.jit
+def _accuracy_aligned(model, shapes):
+    projected = jax.vmap(model.project)(shapes)
+    per_shape = jnp.mean(jnp.linalg.norm(projected - shapes, axis=-1), axis=-1)
+    d = jnp.mean(per_shape)
+    size = jnp.mean(_height(shapes))
+    return Accuracy(100.0 * d / size, d, size, per_shape)
+
+
+def _accuracy(model, shapes, align):
+    if align:
+        shapes, _ = jax.jit(align_shapes)(shapes, model.mean)
+    return _accuracy_aligned(model, shapes)
+
+
+def global_space(model: AbstractShapeModel) -> PDM:
+    """The global PCA space a model's specificity is measured in: the model itself for a
+    PDM, else the linear PDM it is built on (`model.pdm` or `model.global_pdm`)."""
+    if isinstance(model, PDM):
+        return model
+    for name in ("global_pdm", "pdm"):
+        space = getattr(model, name, None)
+        if isinstance(space, PDM):
+            return space
+    raise ValueError(
+        f"model: {type(model).__name__} has no global PCA space; pass space=PDM.fit(...)"
+    )
+
+
+def specificity(
+    key,
+    model: AbstractShapeModel,
+    truth: ArrayIn,
+    *,
+    space: PDM | None = None,
+    n_samples: int = 10_000,
+    extent: float = 3.0,
+    percentile: float = 90.0,
+    align: bool = True,
+    chunk_size: int = 1024,
+) -> Specificity:
+    """Model specificity error (§4.4.1, eq. 4.10): how far constrained random shapes lie
+    from the nearest valid shape.
+
+    1. Draw `n_samples` *entirely random* points `b_e` of the global PCA space, uniformly in
+       the box `±extent √λ_j` of its modes (the thesis does not say how; this box covers
+       the linear PDM's own valid region).
+    2. Map each to a shape, constrain it under `model` (`model.project`), map back: `b'_e`.
+    3. Project the ground-truth shapes (aligned onto the space's mean) into the same space:
+       `c_j`; `t_e = min_j |b'_e - c_j|` over all of them in one chunked pass.
+    4. The error is the `percentile`-th percentile of `t_e` (90th, to avoid outliers).
+
+    **Arguments:**
+    - `key`: a `jax.random` key.
+    - `model`: any shape model with the same landmarks as `space`.
+    - `truth`: `(K, N, d)` valid shapes standing for the ground-truth valid shape region.
+    - `space`: the global PCA space (default `global_space(model)`).
+    """
+    key = check_key(key)
+    space = global_space(model) if space is None else space
+    truth = check_points(
+        truth, "truth", rank=3, dims=(space.n_dims,), n_landmarks=space.n_landmarks
+    )
+    if model.n_landmarks != space.n_landmarks:
+        raise ValueError(
+            f"model: has {model.n_landmarks} landmarks but the space has {space.n_landmarks}"
+        )
+    n_samples = check_positive_int(n_samples, "n_samples")
+    extent = check_positive_float(extent, "extent")
+    percentile = check_positive_float(percentile, "percentile", allow_zero=True)
+    if percentile > 100:
+        raise ValueError(f"percentile: expected a value in [0, 100], got {percentile}")
+    if align:
+        truth, _ = jax.jit(align_shapes)(truth, space.mean)
+    return _specificity(key, model, space, truth, n_samples, extent, percentile, chunk_size)
+
+
+def _specificity(key, model, space, truth, n_samples, extent, percentile, chunk_size):
+    @jax.jit
+    def run(key, model, space, truth):
+        u = jax.random.uniform(key, (n_samples, space.n_params), minval=-1.0, maxval=1.0)
+        b = u * extent * space.sd
+        shapes = jax.vmap(space.from_params)(b)
+        constrained = jax.vmap(lambda x: space.to_params(model.project(x)))(shapes)
+        c = jax.vmap(space.to_params)(truth)
+        dist, _ = nearest_neighbours(constrained, c, chunk_size)
+        return dist, constrained
+
+    dist, constrained = run(key, model, space, truth)
+    return Specificity(jnp.percentile(dist, percentile), dist, constrained)
+
+
+def deviation_spectrum(model: AbstractShapeModel) -> np.ndarray:
+    """The variance each of a model's parameters explains, largest first, as NumPy.
+
+    The linear PDM's eigenvalues (all of them, not only the retained modes); for a PRPDM the
+    variance each regression level removes followed by the residual's eigenvalues. Models
+    with their own reparameterised space (the hybrid PDM) expose `eigenvalues` the same way.
+    """
+    if isinstance(model, PolynomialPDM):
+        levels = np.asarray(model.level_variance, np.float64)
+        return np.concatenate([levels, np.asarray(model.residual_eigenvalues, np.float64)])
+    eig = getattr(model, "eigenvalues", None)
+    if eig is None:
+        raise ValueError(f"model: {type(model).__name__} exposes no variance spectrum")
+    return np.asarray(eig, np.float64)
+
+
+def variance_captured(
+    model: AbstractShapeModel,
+    reference: AbstractShapeModel | None = None,
+    *,
+    measure: str = "variance",
+) -> np.ndarray:
+    """Cumulative proportion of the total deviation captured against the number of modes
+    (Heap 1998, Fig 3.6).
+
+    Entry `m` (for `m = 0 .. K`) is `1 - Σ_j f(λ_j)/Σ_j f(λ_j^ref) + Σ_{j<=m} f(λ_j)/Σ_j f(λ_j^ref)`
+    with `λ` the model's `deviation_spectrum`, `λ^ref` the reference's (default: the model
+    itself) and `f` the identity (`measure="variance"`, default) or `sqrt` (`measure="sd"`).
+    So every curve ends at 1, and a reparameterised model measured against the linear PDM
+    starts above zero by the share of the deviation its reparameterisation removed: the
+    thesis reads this share off "a lower value for the sum-of-eigenvalues" (58.5% for its lamp
+    hybrid PDM), which is why the default compares eigenvalue sums. With `"sd"`, spectra of
+    the same data that are not a PCA of it (a PRPDM's) no longer share one total.
+    """
+    if measure not in ("sd", "variance"):
+        raise ValueError(f"measure: expected 'sd' or 'variance', got {measure!r}")
+    f = np.sqrt if measure == "sd" else (lambda v: v)
+    own = f(np.clip(deviation_spectrum(model), 0, None))
+    ref = own if reference is None else f(np.clip(deviation_spectrum(reference), 0, None))
+    total = ref.sum()
+    start = 1.0 - own.sum() / total
+    return start + np.concatenate([[0.0], np.cumsum(own)]) / total

@@ -1,0 +1,15 @@
+"""Layer 0: similarity transforms, weighted Procrustes alignment, contour geometry."""
+
+from ._contour import contour_normals as contour_normals
+from ._contour import resample_polyline as resample_polyline
+from ._contour import signed_area as signed_area
+from ._procrustes import ProcrustesResult as ProcrustesResult
+from ._procrustes import align_shapes as align_shapes
+from ._procrustes import centroid_size as centroid_size
+from ._procrustes import landmark_weights as landmark_weights
+from ._procrustes import procrustes as procrustes
+from ._similarity import AbstractSimilarity as AbstractSimilarity
+from ._similarity import Similarity2D as Similarity2D
+from ._similarity import Similarity3D as Similarity3D
+from ._similarity import estimate_similarity as estimate_similarity
+from ._similarity import rotation_matrix_3d as rotation_matrix_3d

@@ -1,0 +1,53 @@
+"""Contour geometry: normals, signed area, arc-length resampling of polylines."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+def signed_area(points: Float[Array, "N 2"]) -> Float[Array, ""]:
+    """Shoelace signed area of a closed polygon: positive when its vertices run
+    counter-clockwise in the (x, y) axes as given (with y pointing down, clockwise on screen)."""
+    x, y = points[:, 0], points[:, 1]
+    return 0.5 * jnp.sum(x * jnp.roll(y, -1) - jnp.roll(x, -1) * y)
+
+
+def contour_normals(points: Float[Array, "N 2"], closed: bool = True) -> Float[Array, "N 2"]:
+    """Unit normals of a 2D contour at its landmarks.
+
+    The tangent at landmark `i` is `x_{i+1} - x_{i-1}` (wrapping round when `closed`; one-sided
+    at the ends of an open contour) and the normal is the tangent turned by -90°:
+    `n = (t_y, -t_x) / |t|`. For a closed contour of positive `signed_area` it points outwards.
+    A landmark whose neighbours coincide gets a zero normal rather than NaN.
+    """
+    if closed:
+        tangent = jnp.roll(points, -1, axis=0) - jnp.roll(points, 1, axis=0)
+    else:
+        inner = points[2:] - points[:-2]
+        tangent = jnp.concatenate([points[1:2] - points[:1], inner, points[-1:] - points[-2:-1]])
+    normal = jnp.stack([tangent[:, 1], -tangent[:, 0]], axis=-1)
+    length = jnp.linalg.norm(normal, axis=-1, keepdims=True)
+    return jnp.where(length > 0, normal / jnp.where(length > 0, length, 1.0), 0.0)
+
+
+def resample_polyline(
+    points: Float[Array, "M d"], n_points: int, closed: bool = True
+) -> Float[Array, "n d"]:
+    """`n_points` points equally spaced by arc length along a polyline (2D or 3D).
+
+    The first output point is the first vertex. A closed polyline includes the segment from
+    the last vertex back to the first and its points are spaced `L / n`; an open one ends at
+    its last vertex, spacing `L / (n - 1)`. Repeated vertices (zero-length segments) are fine.
+    `n_points` is static (a Python int).
+    """
+    pts = jnp.concatenate([points, points[:1]]) if closed else points
+    seg = jnp.linalg.norm(pts[1:] - pts[:-1], axis=-1)
+    cum = jnp.concatenate([jnp.zeros(1, seg.dtype), jnp.cumsum(seg)])
+    total = cum[-1]
+    denom = n_points if closed else max(n_points - 1, 1)
+    targets = total * jnp.arange(n_points, dtype=seg.dtype) / denom
+    idx = jnp.clip(jnp.searchsorted(cum, targets, side="right") - 1, 0, seg.shape[0] - 1)
+    frac = (targets - cum[idx]) / jnp.where(seg[idx] > 0, seg[idx], 1.0)
+    frac = jnp.clip(frac, 0.0, 1.0)[:, None]
+    return pts[idx] * (1.0 - frac) + pts[idx + 1] * frac

@@ -1,0 +1,87 @@
+"""The one protocol every shape model follows (DESIGN.md, "One protocol for shape models").
+
+A model maps shapes in its own frame (aligned, `(N, d)`) to a parameter vector `b` and back,
+and constrains `b` to its valid shape region. Everything downstream (ASM, CONDENSATION, the
+metrics, the figures) talks to models only through this protocol, so a new model needs no
+change elsewhere. All methods act on one shape; `jax.vmap` them for batches.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..geometry import AbstractSimilarity
+
+
+class AbstractShapeModel(eqx.Module):
+    """Base of every shape model.
+
+    Subclasses define `mean`, `n_params`, `to_params`, `from_params` and `constrain`; they
+    inherit `project`, `instance` and `residual_to_params`, and may override the latter with
+    something better than the generic version (hybrid models use Heap 1998, eq. 3.10).
+    """
+
+    mean: eqx.AbstractVar[Float[Array, "N d"]]
+
+    @property
+    def n_landmarks(self) -> int:
+        return self.mean.shape[0]
+
+    @property
+    def n_dims(self) -> int:
+        return self.mean.shape[1]
+
+    @property
+    @abc.abstractmethod
+    def n_params(self) -> int:
+        """The number of shape parameters, `len(b)`."""
+
+    @property
+    @abc.abstractmethod
+    def param_sd(self) -> Float[Array, " t"]:
+        """The training-set standard deviation of each parameter (its natural scale)."""
+
+    @abc.abstractmethod
+    def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
+        """Shape parameters `b` of a shape given in the model frame (nearest point of the
+        model's parameterisation)."""
+
+    @abc.abstractmethod
+    def from_params(self, b: Float[Array, " t"]) -> Float[Array, "N d"]:
+        """The shape (model frame) of parameters `b`."""
+
+    @abc.abstractmethod
+    def constrain(self, b: Float[Array, " t"]) -> Float[Array, " t"]:
+        """Move `b` into the model's valid shape region."""
+
+    def project(self, x: Float[Array, "N d"]) -> Float[Array, "N d"]:
+        """The nearest valid shape: `from_params(constrain(to_params(x)))`."""
+        return self.from_params(self.constrain(self.to_params(x)))
+
+    def instance(self, b: Float[Array, " t"], pose: AbstractSimilarity) -> Float[Array, "N d"]:
+        """A model instance in the image frame, Heap (1998) eq. 2.3: `X = M(s, θ)[x(b)] + X_c`."""
+        return pose.apply(self.from_params(b))
+
+    def residual_to_params(
+        self, x: Float[Array, "N d"], dx: Float[Array, "N d"]
+    ) -> Float[Array, " t"]:
+        """The parameter change `db` that best explains a movement `dx` of the landmarks of
+        shape `x` (model frame). Generic: the derivative of `to_params` at `x` applied to
+        `dx`, `db = (∂b/∂x) dx`, exact for linear models."""
+        _, jvp = jax.linearize(self.to_params, x)
+        return jvp(dx)
+
+    def mode_shapes(self, mode: int, n_sd_values=(-2.0, -1.0, 0.0, 1.0, 2.0)):
+        """Shapes along one parameter at the given multiples of its s.d., the others zero:
+        `(len(n_sd_values), N, d)`, as the thesis draws modes of variation (Figs 3.3-3.5)."""
+        if not 0 <= mode < self.n_params:
+            raise ValueError(f"mode: expected an index in [0, {self.n_params}), got {mode}")
+        k = jnp.asarray(n_sd_values, dtype=jnp.float32)
+        b = jnp.zeros((k.shape[0], self.n_params), jnp.float32)
+        b = b.at[:, mode].set(k * self.param_sd[mode])
+        return jax.vmap(self.from_params)(b)

@@ -12,7 +12,7 @@ from jaxtyping import install_import_hook  # noqa: E402
 
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 
-with install_import_hook("jaxshape", "beartype.beartype"):
+with install_import_hook("jaxshape", "_typechecker.check"):
     import jaxshape.geometry  # noqa: F401
     import jaxshape.models  # noqa: F401
     import jaxshape.data  # noqa: F401

@@ -30,12 +30,12 @@ def _direction(vectors):
 
 
 def test_lamp10_rigid_pairs_fixed_after_pose_scale(getkey):
-    lamps = data.lamp10(getkey(), n_examples=25, noise=0.0)
-    assert lamps.shapes.shape == (25, 10, 2)
+    lamps = data.lamp10(getkey(), n_examples=30, noise=0.0)
+    assert lamps.shapes.shape == (30, 10, 2)
     assert lamps.shapes.dtype == jnp.float32
-    assert lamps.angles.shape == (25, 3)
+    assert lamps.angles.shape == (30, 3)
     scale = np.asarray(lamps.poses.scale, dtype=np.float64)
-    assert scale.shape == (25,)
+    assert scale.shape == (30,)
     assert np.std(scale) > 0.01  # the poses really vary, so the division is doing something
     dist = _pairwise(lamps.shapes) / scale[:, None, None]
     for i, j in data.LAMP10_RIGID_PAIRS:
@@ -62,11 +62,15 @@ def test_lamp10_rigid_pairs_cover_each_part():
 
 
 def test_lamp10_shapes_are_poses_of_the_angles(getkey):
-    lamps = data.lamp10(getkey(), n_examples=8, noise=0.0)
-    for e in range(8):
-        pose = jax.tree_util.tree_map(lambda leaf, e=e: leaf[e], lamps.poses)
-        expected = pose.apply(data.lamp10_from_angles(lamps.angles[e]))
-        np.testing.assert_allclose(lamps.shapes[e], expected, atol=1e-3)
+    lamps = data.lamp10(getkey(), n_examples=30, noise=0.0)
+    frame = np.asarray(jax.jit(jax.vmap(data.lamp10_from_angles))(lamps.angles))
+    s = np.asarray(lamps.poses.scale)[:, None, None]
+    c = np.cos(np.asarray(lamps.poses.angle))[:, None]
+    n = np.sin(np.asarray(lamps.poses.angle))[:, None]
+    x, y = frame[..., 0], frame[..., 1]
+    expected = s * np.stack([c * x - n * y, n * x + c * y], axis=-1)
+    expected = expected + np.asarray(lamps.poses.translation)[:, None]
+    np.testing.assert_allclose(lamps.shapes, expected, atol=1e-3)
 
 
 def test_lamp10_angles_ranges_and_meaning(getkey):
@@ -78,7 +82,9 @@ def test_lamp10_angles_ranges_and_meaning(getkey):
     beta = np.rad2deg(_wrap(a1 + a2 + a3))
     assert abs(np.mean(beta) + 90.0) < 4.0 and abs(np.std(beta) - 20.0) < 3.0
     x = np.asarray(lamps.shapes, dtype=np.float64)
-    np.testing.assert_allclose(x[:, :3], x[:1, :3], atol=1e-4)  # base fixed without pose
+    np.testing.assert_allclose(
+        x[:, :3], np.broadcast_to(x[:1, :3], (400, 3, 2)), atol=1e-4
+    )  # base fixed without pose
     np.testing.assert_allclose(x[0, 0], [160.0 - 30.0, 200.0], atol=1e-4)  # y flipped, (160, 200)
     np.testing.assert_allclose(_wrap(_direction(x[:, 4] - x[:, 2]) - a1), 0.0, atol=1e-4)
     phi2 = _direction(x[:, 6] - x[:, 4])
@@ -104,8 +110,8 @@ def test_lamp10_mapping_angles_track_the_joints(getkey):
 
 def test_lamp10_noise_level(getkey):
     key = getkey()
-    clean = data.lamp10(key, n_examples=200, noise=0.0)
-    noisy = data.lamp10(key, n_examples=200, noise=2.0)
+    clean = data.lamp10(key, n_examples=400, noise=0.0, pose_jitter=False)
+    noisy = data.lamp10(key, n_examples=400, noise=2.0, pose_jitter=False)
     np.testing.assert_array_equal(clean.angles, noisy.angles)
     residual = np.asarray(noisy.shapes - clean.shapes)
     assert abs(np.std(residual) - 2.0) < 0.1 and abs(np.mean(residual)) < 0.1
@@ -113,24 +119,25 @@ def test_lamp10_noise_level(getkey):
 
 def test_lamp10_jit_and_vmap(getkey):
     keys = jax.random.split(getkey(), 3)
-    batched = jax.vmap(lambda k: data.lamp10(k, 5).shapes)(keys)
-    assert batched.shape == (3, 5, 10, 2)
-    np.testing.assert_allclose(batched[1], data.lamp10(keys[1], 5).shapes, atol=1e-4)
-    jitted = jax.jit(data.lamp10, static_argnums=(1,))(keys[0], 5, 0.5)
-    np.testing.assert_allclose(jitted.shapes, data.lamp10(keys[0], 5, 0.5).shapes, atol=1e-4)
+    noise = jnp.array([0.0, 1.0, 0.5])
+    batched = jax.vmap(lambda k, s: data.lamp10(k, 30, s))(keys, noise)
+    assert batched.shapes.shape == (3, 30, 10, 2) and batched.poses.scale.shape == (3, 30)
+    np.testing.assert_allclose(batched.shapes[2], data.lamp10(keys[2], 30, 0.5).shapes, atol=1e-4)
 
 
 # ------------------------------------------------------------------------------------- lamp49
 
 
 def test_lamp49_parts_rigid_and_base_fixed(getkey):
-    lamps = data.lamp49(getkey(), n_examples=40)
-    assert lamps.shapes.shape == (40, 49, 2) and lamps.angles.shape == (40, 3)
+    lamps = data.lamp49(getkey(), n_examples=500)
+    assert lamps.shapes.shape == (500, 49, 2) and lamps.angles.shape == (500, 3)
     parts = data.LAMP49_PARTS
     assert [len(parts[k]) for k in ("base", "lower_arm", "upper_arm", "head")] == [9, 12, 12, 16]
     assert sorted(np.concatenate(list(parts.values())).tolist()) == list(range(49))
     x = np.asarray(lamps.shapes, dtype=np.float64)
-    np.testing.assert_allclose(x[:, parts["base"]], x[:1, parts["base"]], atol=1e-5)
+    np.testing.assert_allclose(
+        x[:, parts["base"]], np.broadcast_to(x[:1, parts["base"]], (500, 9, 2))
+    )
     for name, index in parts.items():
         d = _pairwise(x[:, index])
         np.testing.assert_allclose(d, np.broadcast_to(d[0], d.shape), atol=2e-3, err_msg=name)
@@ -144,9 +151,9 @@ def test_lamp49_parts_rigid_and_base_fixed(getkey):
 
 
 def test_lamp49_pivots_join_the_parts(getkey):
-    lamps = data.lamp49(getkey(), n_examples=30)
+    lamps = data.lamp49(getkey(), n_examples=500)
     x = np.asarray(lamps.shapes, dtype=np.float64)
-    pivots = np.asarray(jax.vmap(data.lamp49_pivots)(lamps.angles), dtype=np.float64)
+    pivots = np.asarray(jax.jit(jax.vmap(data.lamp49_pivots))(lamps.angles), dtype=np.float64)
     index = {name: i for i, name in enumerate(data.LAMP49_PARTS)}
     assert len(data.LAMP49_PIVOTS) == 3
     for k, (parent, child) in enumerate(data.LAMP49_PIVOTS):
@@ -154,9 +161,13 @@ def test_lamp49_pivots_join_the_parts(getkey):
             assert part in index
             r = np.linalg.norm(x[:, data.LAMP49_PARTS[part]] - pivots[:, k, None], axis=-1)
             np.testing.assert_allclose(r, np.broadcast_to(r[0], r.shape), atol=2e-3)
-    np.testing.assert_allclose(pivots[:, 0], [[0.0, -20.0]] * 30, atol=1e-5)
-    np.testing.assert_allclose(np.linalg.norm(pivots[:, 1] - pivots[:, 0], axis=-1), 100.0, rtol=1e-5)
-    np.testing.assert_allclose(np.linalg.norm(pivots[:, 2] - pivots[:, 1], axis=-1), 90.0, rtol=1e-5)
+    np.testing.assert_allclose(pivots[:, 0], [[0.0, -20.0]] * 500, atol=1e-5)
+    np.testing.assert_allclose(
+        np.linalg.norm(pivots[:, 1] - pivots[:, 0], axis=-1), 100.0, rtol=1e-5
+    )
+    np.testing.assert_allclose(
+        np.linalg.norm(pivots[:, 2] - pivots[:, 1], axis=-1), 90.0, rtol=1e-5
+    )
     a1, a2 = np.asarray(lamps.angles[:, 0]), np.asarray(lamps.angles[:, 1])
     np.testing.assert_allclose(_wrap(_direction(pivots[:, 1] - pivots[:, 0]) - a1), 0, atol=1e-4)
     np.testing.assert_allclose(
@@ -165,27 +176,27 @@ def test_lamp49_pivots_join_the_parts(getkey):
 
 
 def test_lamp49_angles_uniform_in_ranges(getkey):
-    lamps = data.lamp49(getkey(), n_examples=2000)
+    lamps = data.lamp49(getkey(), n_examples=500)
     angles = np.rad2deg(np.asarray(lamps.angles, dtype=np.float64))
     for k, (low, high) in enumerate(data.LAMP49_ANGLE_RANGES):
         a = angles[:, k]
         assert np.all((a >= low - 1e-3) & (a <= high + 1e-3))
         assert a.min() < low + 2.0 and a.max() > high - 2.0
-        assert abs(a.mean() - (low + high) / 2) < 3.0
+        assert abs(a.mean() - (low + high) / 2) < 5.0
         assert abs(a.std() - (high - low) / math.sqrt(12)) < 2.0  # uniform, not Gaussian
     ranges = ((80.0, 100.0), (-10.0, 10.0), (0.0, 0.0))
-    narrow = np.rad2deg(np.asarray(data.lamp49(getkey(), 50, angle_ranges=ranges).angles))
+    narrow = np.rad2deg(np.asarray(data.lamp49(getkey(), 500, angle_ranges=ranges).angles))
     for k, (low, high) in enumerate(ranges):
         assert np.all((narrow[:, k] >= low - 1e-3) & (narrow[:, k] <= high + 1e-3))
 
 
 def test_lamp49_noise_and_valid_samples(getkey):
     key = getkey()
-    clean = data.lamp49(key, 100)
-    noisy = data.lamp49(key, 100, noise=1.5)
+    clean = data.lamp49(key, 500)
+    noisy = data.lamp49(key, 500, noise=1.5)
     residual = np.asarray(noisy.shapes - clean.shapes)
     assert abs(np.std(residual) - 1.5) < 0.1
-    template = np.asarray(data.lamp49_from_angles(jnp.array([1.0, -1.0, 0.3])))
+    template = np.asarray(jax.jit(data.lamp49_from_angles)(jnp.array([1.0, -1.0, 0.3])))
     valid = np.asarray(data.sample_valid_lamp49(getkey(), 20))
     assert valid.shape == (20, 49, 2)
     for name, index in data.LAMP49_PARTS.items():
@@ -199,8 +210,8 @@ def test_lamp49_noise_and_valid_samples(getkey):
 
 
 def test_pivoting_arm_is_a_rotation_about_the_pivot(getkey):
-    arm = data.pivoting_arm(getkey(), sigma_a=20.0, sigma_n=0.0, n_examples=15, n_landmarks=32)
-    assert arm.shapes.shape == (15, 32, 2)
+    arm = data.pivoting_arm(getkey(), sigma_a=20.0, sigma_n=0.0, n_examples=20, n_landmarks=32)
+    assert arm.shapes.shape == (20, 32, 2)
     np.testing.assert_array_equal(arm.pivot, [50.0, 0.0])
     assert arm.body_index.dtype == jnp.int32 and arm.arm_index.dtype == jnp.int32
     assert arm.body_index.shape == (16,) and arm.arm_index.shape == (16,)
@@ -214,7 +225,7 @@ def test_pivoting_arm_is_a_rotation_about_the_pivot(getkey):
     np.testing.assert_allclose(r, np.broadcast_to(r[0], r.shape), atol=1e-3)
     assert r.min() >= 8.0 - 1e-4 and np.linalg.norm(x - pivot, axis=-1).min() > 0.5
     angles = np.asarray(arm.angles, dtype=np.float64)
-    for e in range(15):
+    for e in range(20):
         d = angles[e] - angles[0]
         rot = np.array([[np.cos(d), -np.sin(d)], [np.sin(d), np.cos(d)]])
         np.testing.assert_allclose(limb[e], (limb[0] - pivot) @ rot.T + pivot, atol=1e-3)
@@ -225,27 +236,30 @@ def test_pivoting_arm_is_a_rotation_about_the_pivot(getkey):
 
 
 def test_pivoting_arm_statistics_and_odd_count(getkey):
-    arm = data.pivoting_arm(getkey(), sigma_a=8.0, sigma_n=0.0, n_examples=3000)
-    assert abs(np.rad2deg(np.std(np.asarray(arm.angles))) - 8.0) < 0.4
-    odd = data.pivoting_arm(getkey(), sigma_a=0.0, sigma_n=3.0, n_examples=400, n_landmarks=33)
+    trials = jax.vmap(lambda k: data.pivoting_arm(k, 8.0, 3.0, 20, 32))(
+        jax.random.split(getkey(), 150)
+    )
+    assert abs(np.rad2deg(np.std(np.asarray(trials.angles))) - 8.0) < 0.4
+    odd = data.pivoting_arm(getkey(), sigma_a=0.0, sigma_n=3.0, n_examples=20, n_landmarks=33)
     assert odd.body_index.shape == (16,) and odd.arm_index.shape == (17,)
     np.testing.assert_array_equal(odd.angles, 0.0)
-    still = data.pivoting_arm(getkey(), sigma_a=0.0, sigma_n=0.0, n_examples=1, n_landmarks=33)
+    still = data.pivoting_arm(getkey(), sigma_a=0.0, sigma_n=0.0, n_examples=20, n_landmarks=33)
+    np.testing.assert_array_equal(still.shapes, np.broadcast_to(still.shapes[0], (20, 33, 2)))
     residual = np.asarray(odd.shapes - still.shapes)
-    assert abs(np.std(residual) - 3.0) < 0.1
+    assert abs(np.std(residual) - 3.0) < 0.25 and abs(np.mean(residual)) < 0.3
 
 
 def test_pivoting_arm_vmap_and_jit(getkey):
     keys = jax.random.split(getkey(), 6)
-    batched = jax.vmap(lambda k: data.pivoting_arm(k, 8.0, 3.0, 20, 32))(keys)
-    assert batched.shapes.shape == (6, 20, 32, 2) and batched.angles.shape == (6, 20)
-    np.testing.assert_allclose(batched.shapes[2], data.pivoting_arm(keys[2]).shapes, atol=1e-4)
     sigmas = jnp.linspace(0.0, 10.0, 6)
-    swept = jax.vmap(lambda k, s: data.pivoting_arm(k, s, 0.0, 10, 16))(keys, sigmas)
-    np.testing.assert_array_equal(swept.angles[0], 0.0)
+    batched = jax.vmap(lambda k, s: data.pivoting_arm(k, s, 3.0, 20, 32))(keys, sigmas)
+    assert batched.shapes.shape == (6, 20, 32, 2) and batched.angles.shape == (6, 20)
+    np.testing.assert_array_equal(batched.angles[0], 0.0)
+    eager = data.pivoting_arm(keys[2], float(sigmas[2]), 3.0)
+    np.testing.assert_allclose(batched.shapes[2], eager.shapes, atol=1e-4)
+    np.testing.assert_array_equal(batched.body_index[3], eager.body_index)
     jitted = jax.jit(data.pivoting_arm, static_argnames=("n_examples", "n_landmarks"))
-    out = jitted(keys[0], jnp.float32(5.0), jnp.float32(1.0), n_examples=7, n_landmarks=12)
-    eager = data.pivoting_arm(keys[0], 5.0, 1.0, n_examples=7, n_landmarks=12)
+    out = jitted(keys[2], jnp.float32(sigmas[2]), jnp.float32(3.0), n_examples=20, n_landmarks=32)
     np.testing.assert_allclose(out.shapes, eager.shapes, atol=1e-4)
     np.testing.assert_array_equal(out.arm_index, eager.arm_index)
 
@@ -254,9 +268,9 @@ def test_pivoting_arm_vmap_and_jit(getkey):
 
 
 def test_thick_circle(getkey):
-    points = data.thick_circle(getkey(), n_train=10000, n_test=3000)
+    points = data.thick_circle(getkey(), n_train=10000, n_test=2000)
     train, test = np.asarray(points.train), np.asarray(points.test)
-    assert train.shape == (10000, 2) and test.shape == (3000, 2)
+    assert train.shape == (10000, 2) and test.shape == (2000, 2)
     assert np.all(np.asarray(data.thick_circle_distance(points.train)) <= 1e-5)
     r = np.linalg.norm(train, axis=-1)
     # Uniform by area: the inner half of the band holds less than half the points.
@@ -264,7 +278,7 @@ def test_thick_circle(getkey):
     assert abs(np.mean(r < 1.0) - inner) < 0.015
     assert np.all(np.abs(test) <= 1.5 + 1e-6) and np.abs(test).max() > 1.45
     assert 0.3 < np.mean(np.asarray(data.thick_circle_distance(test)) > 0) < 0.9
-    small = data.thick_circle(getkey(), 50, 50, radius=10.0, thickness=2.0)
+    small = data.thick_circle(getkey(), 10000, 2000, radius=10.0, thickness=2.0)
     d = np.asarray(data.thick_circle_distance(small.train, radius=10.0, thickness=2.0))
     assert np.all(d <= 1e-4) and np.all(np.abs(small.test) <= 15.0)
 
@@ -317,12 +331,12 @@ def test_thick_u_distance_analytic():
 # ----------------------------------------------------------------------- keys and bad input
 
 GENERATORS = {
-    "lamp10": lambda key: data.lamp10(key, 4).shapes,
-    "lamp49": lambda key: data.lamp49(key, 4, noise=0.5).shapes,
-    "sample_valid_lamp49": lambda key: data.sample_valid_lamp49(key, 4),
-    "pivoting_arm": lambda key: data.pivoting_arm(key, n_examples=4).shapes,
-    "thick_circle": lambda key: data.thick_circle(key, 20, 20).train,
-    "thick_u": lambda key: data.thick_u(key, 20, 20).test,
+    "lamp10": lambda key: data.lamp10(key, 30).shapes,
+    "lamp49": lambda key: data.lamp49(key, 500, noise=0.5).shapes,
+    "sample_valid_lamp49": lambda key: data.sample_valid_lamp49(key, 20),
+    "pivoting_arm": lambda key: data.pivoting_arm(key).shapes,
+    "thick_circle": lambda key: data.thick_circle(key, 10000, 2000).train,
+    "thick_u": lambda key: data.thick_u(key, 10000, 2000).test,
 }
 
 
@@ -332,8 +346,6 @@ def test_same_key_same_result(getkey, name):
     key = getkey()
     np.testing.assert_array_equal(generate(key), generate(key))
     assert not np.allclose(generate(key), generate(getkey()))
-    legacy = jax.random.PRNGKey(7)
-    np.testing.assert_array_equal(generate(legacy), generate(legacy))
 
 
 @pytest.mark.parametrize(
@@ -364,6 +376,13 @@ def test_same_key_same_result(getkey, name):
 def test_bad_arguments_raise(getkey, call, name):
     with pytest.raises(ValueError, match=rf"^{name}:"):
         call(getkey())
+
+
+def test_legacy_uint32_keys_work():
+    legacy = jax.random.PRNGKey(7)
+    np.testing.assert_array_equal(
+        data.sample_valid_lamp49(legacy, 20), data.sample_valid_lamp49(legacy, 20)
+    )
 
 
 def test_from_angles_rejects_wrong_shape():

@@ -121,7 +121,7 @@ def test_gpa_matches_reference_implementation():
     rng = np.random.default_rng(4)
     shapes = noisy_shape_set(rng)
     ref_aligned, ref_mean = reference_gpa(shapes.astype(np.float64))
-    res = g.procrustes(shapes, scale="unit", tol=1e-7)
+    res = g.procrustes(shapes, scale="unit", tangent=False, tol=1e-7)
     np.testing.assert_allclose(res.mean, ref_mean, atol=2e-4)
     np.testing.assert_allclose(res.aligned, ref_aligned, atol=2e-4)
     # the poses really map inputs onto the aligned shapes
@@ -139,6 +139,20 @@ def test_gpa_mean_is_consistent_and_scale_in_pixels():
     avg = np.asarray(res.aligned).mean(0)
     cos = np.sum(avg * np.asarray(res.mean)) / np.linalg.norm(avg) / np.linalg.norm(res.mean)
     assert cos > 1 - 1e-6
+
+
+def test_gpa_tangent_space_mean_equals_the_aligned_average_and_realigns_exactly():
+    rng = np.random.default_rng(8)
+    shapes = noisy_shape_set(rng)
+    res = g.procrustes(shapes)
+    m = np.asarray(res.mean)
+    np.testing.assert_allclose(np.asarray(res.aligned).mean(0), m, atol=1e-4)
+    dots = np.sum(np.asarray(res.aligned) * m, axis=(1, 2))
+    np.testing.assert_allclose(dots, np.sum(m * m), rtol=1e-5)  # all on the tangent plane
+    again, _ = g.align_shapes(jnp.asarray(shapes), res.mean, tangent=True)
+    np.testing.assert_allclose(again, res.aligned, atol=1e-3)
+    plain = g.procrustes(shapes, tangent=False)
+    assert np.abs(np.asarray(plain.aligned).mean(0) - np.asarray(plain.mean)).max() > 1e-3
 
 
 def align_sets(a, b):

@@ -364,8 +364,14 @@ def test_model_round_trip(getkey, tmp_path):
     assert jio.load(path, expected_type=eqx.Module).name == "toy"
 
     with np.load(path, allow_pickle=False) as npz:
-        assert sorted(npz.files) == ["__header__", "counts", "inner/weights", "mean",
-                                     "pair/0", "pair/1/weights"]
+        assert sorted(npz.files) == [
+            "__header__",
+            "counts",
+            "inner/weights",
+            "mean",
+            "pair/0",
+            "pair/1/weights",
+        ]
         header = json.loads(str(npz["__header__"][()]))
     assert header["format"] == "jaxshape-model" and header["format_version"] == 1
     assert header["model_type"] == "Toy"
@@ -441,8 +447,8 @@ def test_load_rejects_bad_files(getkey, tmp_path):
     _rewrite(good, bad, header=_set("fields", "inner", "type", "NoSuchInner"))
     check("unknown model type 'NoSuchInner' at field inner")
     _rewrite(good, bad)
-    check("holds a Toy, expected a Inner", expected_type=Inner)
-    check("expected a 'Inner'", expected_type="Inner")
+    check("holds a model of type Toy, expected Inner", expected_type=Inner)
+    check("expected 'Inner'", expected_type="Inner")
     _rewrite(good, bad, drop=["inner/weights"])
     check("missing array 'inner/weights'")
     _rewrite(good, bad, arrays={"stray": np.zeros(3)})
@@ -450,8 +456,12 @@ def test_load_rejects_bad_files(getkey, tmp_path):
     _rewrite(good, bad, arrays={"mean": np.zeros((5, 3), np.float32)})
     check("header says float32")
     # Header and array agree but break Toy's invariant: caught by __check_init__.
-    _rewrite(good, bad, header=_set("fields", "mean", "shape", [5, 3]),
-             arrays={"mean": np.zeros((5, 3), np.float32)})
+    _rewrite(
+        good,
+        bad,
+        header=_set("fields", "mean", "shape", [5, 3]),
+        arrays={"mean": np.zeros((5, 3), np.float32)},
+    )
     check("cannot rebuild Toy from the file: .*mean: expected shape")
     _rewrite(good, bad, header=_set("fields", "inner", "fields", "n", "value", 4))
     check("cannot rebuild Inner at field inner.*weights")
@@ -478,7 +488,7 @@ def test_save_refuses_what_it_cannot_store(getkey, tmp_path, monkeypatch):
         (Unregistered(jnp.zeros(2)), "not a registered model type"),
         (BadStatic(jnp.zeros(2), lambda x: x), "static field f holds a function"),
         (BadStatic(jnp.zeros(2), [1, 2]), "use a tuple"),
-        (BadStatic(jnp.zeros(2), jnp.zeros(2)), "static field f holds a"),
+        (BadStatic(jnp.zeros(2), {"a": 1}), "static field f holds a dict"),
         (BadStatic(jax.random.key(0), 1), "field x"),
     ]:
         with pytest.raises(ValueError, match=message):
@@ -540,6 +550,7 @@ def test_model_file_with_builtin_models(getkey, tmp_path):
     jio.save(path, pdm)  # registered automatically, being exported by jaxshape.models
     loaded = jio.load(path, expected_type=pdm_cls)
     _assert_same(pdm, loaded)
+    np.testing.assert_array_equal(loaded.to_params(shapes[0]), pdm.to_params(shapes[0]))
     assert _leftovers(tmp_path) == []
 
 
@@ -549,8 +560,8 @@ def test_import_is_light():
     assert out.stdout.strip() == "[]"
 
 
-def test_registry_survives_missing_models_package(monkeypatch):
-    # While jaxshape.models is not written (or a user's install lacks it), save/load still
-    # work with registered types.
+def test_registry_survives_missing_models_package(getkey, tmp_path, monkeypatch):
+    # While jaxshape.models is not written (or fails to exist), registered types still work.
     monkeypatch.setattr(_model_file, "_BUILTIN_PACKAGES", ("jaxshape.no_such_package",))
-    _model_file._register_builtin_models()
+    jio.save(tmp_path / "toy.npz", _toy(getkey))
+    assert jio.load(tmp_path / "toy.npz").name == "toy"

@@ -22,6 +22,7 @@ axis measured from a landmark on the parent part.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -155,22 +156,30 @@ def lamp10(
         noise = check_positive_float(noise, "noise", allow_zero=True)
     if not isinstance(pose_jitter, bool):
         raise ValueError(f"pose_jitter: expected True or False, got {pose_jitter!r}")
-    k_a1, k_a2, k_beta, k_t, k_r, k_s, k_noise = jax.random.split(key, 7)
-    shape = (n_examples,)
+    return _lamp10(key, jnp.asarray(noise, dtype=jnp.float32), n_examples, pose_jitter)
+
+
+@functools.partial(jax.jit, static_argnames=("n_examples", "pose_jitter"))
+def _lamp10(key, noise, n_examples: int, pose_jitter: bool) -> Lamp10Set:
+    # Few, batched draws: each random call is a sizeable piece of compiled code on CPU.
+    k_uniform, k_normal, k_noise = jax.random.split(key, 3)
     deg = math.pi / 180.0
-    a1 = jax.random.uniform(k_a1, shape, minval=45.0 * deg, maxval=135.0 * deg)
-    a2 = jax.random.uniform(k_a2, shape, minval=-135.0 * deg, maxval=-45.0 * deg)
-    beta = -90.0 * deg + 20.0 * deg * jax.random.normal(k_beta, shape)
+    u = jax.random.uniform(k_uniform, (n_examples, 2))
+    z = jax.random.normal(k_normal, (n_examples, 5))
+    a1 = (45.0 + 90.0 * u[:, 0]) * deg
+    a2 = (-135.0 + 90.0 * u[:, 1]) * deg
+    beta = (-90.0 + 20.0 * z[:, 0]) * deg
     angles = jnp.stack([a1, a2, _wrap(beta - (a1 + a2))], axis=-1)
 
     translation = jnp.broadcast_to(jnp.array(_IMAGE_CENTRE), (n_examples, 2))
-    scale = jnp.ones(shape)
-    rotation = jnp.zeros(shape)
+    scale = jnp.ones(n_examples)
+    rotation = jnp.zeros(n_examples)
     if pose_jitter:
-        translation = translation + 10.0 * jax.random.normal(k_t, (n_examples, 2))
-        rotation = 5.0 * deg * jax.random.normal(k_r, shape)
-        scale = scale + 0.05 * jax.random.normal(k_s, shape)
-    poses = Similarity2D(translation, scale, rotation)
+        translation = translation + 10.0 * z[:, 1:3]
+        rotation = 5.0 * deg * z[:, 3]
+        scale = scale + 0.05 * z[:, 4]
+    # Built under vmap: Similarity2D's fields are one pose's, the batch axis is added outside.
+    poses = jax.vmap(Similarity2D)(translation, scale, rotation)
 
     def one(pose, ang):
         return pose.apply(lamp10_from_angles(ang))

@@ -20,6 +20,7 @@ Every part's outline goes round in the same direction. Default angle ranges (deg
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -180,11 +181,12 @@ def _check_ranges(angle_ranges) -> np.ndarray:
     return ranges
 
 
-def _sample_angles(key, n: int, ranges: np.ndarray):
+def _range_bounds(ranges: np.ndarray):
+    """Degree ranges as float32 radian bounds `(low (3,), high (3,))`."""
     deg = math.pi / 180.0
     low = jnp.asarray(ranges[:, 0] * deg, dtype=jnp.float32)
     high = jnp.asarray(ranges[:, 1] * deg, dtype=jnp.float32)
-    return low + (high - low) * jax.random.uniform(key, (n, 3))
+    return low, high
 
 
 def lamp49(
@@ -208,11 +210,23 @@ def lamp49(
     if not is_tracer(noise):
         noise = check_positive_float(noise, "noise", allow_zero=True)
     ranges = _check_ranges(angle_ranges)
+    low, high = _range_bounds(ranges)
+    return _lamp49(key, jnp.asarray(noise, dtype=jnp.float32), low, high, n_examples)
+
+
+@functools.partial(jax.jit, static_argnames=("n_examples",))
+def _lamp49(key, noise, low, high, n_examples: int) -> LampSet:
     k_angles, k_noise = jax.random.split(key)
-    angles = _sample_angles(k_angles, n_examples, ranges)
+    angles = low + (high - low) * jax.random.uniform(k_angles, (n_examples, 3))
     clean = jax.vmap(lamp49_from_angles)(angles)
     shapes = clean + noise * jax.random.normal(k_noise, clean.shape)
     return LampSet(shapes, angles)
+
+
+@functools.partial(jax.jit, static_argnames=("n",))
+def _valid_lamp49(key, low, high, n: int):
+    angles = low + (high - low) * jax.random.uniform(key, (n, 3))
+    return jax.vmap(lamp49_from_angles)(angles)
 
 
 def sample_valid_lamp49(key, n: int, angle_ranges=LAMP49_ANGLE_RANGES) -> Float[Array, "n 49 2"]:
@@ -228,4 +242,5 @@ def sample_valid_lamp49(key, n: int, angle_ranges=LAMP49_ANGLE_RANGES) -> Float[
     key = check_key(key, "key")
     n = check_positive_int(n, "n")
     ranges = _check_ranges(angle_ranges)
-    return jax.vmap(lamp49_from_angles)(_sample_angles(key, n, ranges))
+    low, high = _range_bounds(ranges)
+    return _valid_lamp49(key, low, high, n)

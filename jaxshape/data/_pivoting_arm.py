@@ -12,6 +12,7 @@ The thesis's controls were `P = 32`, `E = 20`.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -102,6 +103,13 @@ def pivoting_arm(
         sigma_a = check_positive_float(sigma_a, "sigma_a", allow_zero=True)
     if not is_tracer(sigma_n):
         sigma_n = check_positive_float(sigma_n, "sigma_n", allow_zero=True)
+    sigma_a = jnp.asarray(sigma_a, dtype=jnp.float32)
+    sigma_n = jnp.asarray(sigma_n, dtype=jnp.float32)
+    return _pivoting_arm(key, sigma_a, sigma_n, n_examples, n_landmarks)
+
+
+@functools.partial(jax.jit, static_argnames=("n_examples", "n_landmarks"))
+def _pivoting_arm(key, sigma_a, sigma_n, n_examples: int, n_landmarks: int) -> PivotingArmSet:
     body, arm = _templates(n_landmarks)
     k_angle, k_noise = jax.random.split(key)
     angles = (math.pi / 180.0) * sigma_a * jax.random.normal(k_angle, (n_examples,))

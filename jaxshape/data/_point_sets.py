@@ -9,6 +9,7 @@ inside), so a benchmark can score where the constrained test points land. These 
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -41,13 +42,17 @@ def _check_band(radius, thickness) -> tuple[float, float]:
     return radius, thickness
 
 
+def _f32(value: float):
+    return jnp.asarray(value, dtype=jnp.float32)
+
+
 def _uniform_box(key, n: int, low, high):
     low = jnp.asarray(low, dtype=jnp.float32)
     high = jnp.asarray(high, dtype=jnp.float32)
     return jax.random.uniform(key, (n, 2), minval=low, maxval=high)
 
 
-def _annulus_sector(key, n: int, r_in: float, r_out: float, theta_low: float, theta_high: float):
+def _annulus_sector(key, n: int, r_in, r_out, theta_low, theta_high):
     """`n` points uniform by area in an annular sector (area-correct radius: `sqrt` of U)."""
     k_r, k_theta = jax.random.split(key)
     r = jnp.sqrt(jax.random.uniform(k_r, (n,), minval=r_in**2, maxval=r_out**2))
@@ -79,6 +84,11 @@ def thick_circle(
     n_train = check_positive_int(n_train, "n_train")
     n_test = check_positive_int(n_test, "n_test")
     radius, thickness = _check_band(radius, thickness)
+    return _thick_circle(key, n_train, n_test, _f32(radius), _f32(thickness))
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _thick_circle(key, n_train: int, n_test: int, radius, thickness) -> PointSet:
     k_train, k_test = jax.random.split(key)
     half = thickness / 2
     train = _annulus_sector(k_train, n_train, radius - half, radius + half, 0.0, 2 * math.pi)
@@ -103,13 +113,6 @@ def thick_circle_distance(
     """
     points = as_float_array(points, "points")
     return jnp.abs(jnp.linalg.norm(points, axis=-1) - radius) - thickness / 2
-
-
-def _u_bounds(radius: float, thickness: float, arm_length: float):
-    half = thickness / 2
-    low = (-radius - half, -radius - half)
-    high = (radius + half, arm_length + half)
-    return low, high
 
 
 def thick_u(
@@ -143,30 +146,38 @@ def thick_u(
     n_test = check_positive_int(n_test, "n_test")
     radius, thickness = _check_band(radius, thickness)
     arm_length = check_positive_float(arm_length, "arm_length", allow_zero=True)
+    return _thick_u(key, n_train, n_test, _f32(radius), _f32(thickness), _f32(arm_length))
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _thick_u(key, n_train: int, n_test: int, radius, thickness, arm_length) -> PointSet:
     half = thickness / 2
     k_part, k_bend, k_strip, k_cap, k_test = jax.random.split(key, 5)
 
     # Disjoint pieces: half-annulus (y < 0), left/right strips (0 <= y <= L), caps (y > L).
-    areas = [math.pi * radius * thickness, thickness * arm_length, thickness * arm_length]
-    areas += [math.pi * half**2 / 2, math.pi * half**2 / 2]
-    log_p = jnp.log(jnp.asarray(areas, dtype=jnp.float32) / sum(areas))
-    part = jax.random.categorical(k_part, log_p, shape=(n_train,))
+    strip_area = thickness * arm_length
+    cap_area = math.pi * half**2 / 2
+    areas = jnp.stack([math.pi * radius * thickness, strip_area, strip_area, cap_area, cap_area])
+    part = jax.random.categorical(k_part, jnp.log(areas / jnp.sum(areas)), shape=(n_train,))
 
+    zero = jnp.zeros_like(radius)
     bend = _annulus_sector(k_bend, n_train, radius - half, radius + half, math.pi, 2 * math.pi)
     strip = jax.random.uniform(
-        k_strip, (n_train, 2), minval=jnp.array([-half, 0.0]), maxval=jnp.array([half, arm_length])
+        k_strip, (n_train, 2), minval=jnp.stack([-half, zero]), maxval=jnp.stack([half, arm_length])
     )
-    cap = _annulus_sector(k_cap, n_train, 0.0, half, 0.0, math.pi) + jnp.array([0.0, arm_length])
-    left = jnp.array([-radius, 0.0])
-    right = jnp.array([radius, 0.0])
+    cap = _annulus_sector(k_cap, n_train, zero, half, 0.0, math.pi) + jnp.stack([zero, arm_length])
+    left = jnp.stack([-radius, zero])
+    right = jnp.stack([radius, zero])
     candidates = jnp.stack([bend, strip + left, strip + right, cap + left, cap + right])
     train = jnp.take_along_axis(candidates, part[None, :, None], axis=0)[0]
 
-    low, high = _u_bounds(radius, thickness, arm_length)
-    centre = [(lo + hi) / 2 for lo, hi in zip(low, high)]
-    box_low = [c + 1.5 * (lo - c) for c, lo in zip(centre, low)]
-    box_high = [c + 1.5 * (hi - c) for c, hi in zip(centre, high)]
-    test = _uniform_box(k_test, n_test, box_low, box_high)
+    # The band's bounding box, enlarged 1.5 times about its centre.
+    low = jnp.stack([-radius - half, -radius - half])
+    high = jnp.stack([radius + half, arm_length + half])
+    centre = (low + high) / 2
+    test = _uniform_box(
+        k_test, n_test, centre + 1.5 * (low - centre), centre + 1.5 * (high - centre)
+    )
     return PointSet(train, test)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -42,35 +43,43 @@ def _height(shapes):
     return jnp.max(y, axis=-1) - jnp.min(y, axis=-1)
 
 
-def accuracy(
-    model: AbstractShapeModel, test_shapes: ArrayIn, *, align: bool = True
-) -> Accuracy:
+ALIGN_MODES = ("mean", "fit", "none")
+
+
+def accuracy(model: AbstractShapeModel, test_shapes: ArrayIn, *, align: str = "mean") -> Accuracy:
     """Model accuracy: how far constraining moves *valid* unseen shapes (§4.4.1).
 
-    Each test shape is aligned onto the model's mean (weighted least-squares similarity,
-    unless `align=False`), constrained (`model.project`) and its mean landmark displacement
-    taken (eq. 4.8); D̂ expresses the average as a percentage of the average model size,
-    the height `max_i y_i - min_i y_i` of the aligned test shapes (eq. 4.9).
+    Each test shape is put into the model frame ("ensure they are correctly aligned"),
+    constrained (`model.project`) and its mean landmark displacement taken (eq. 4.8); D̂
+    expresses the average as a percentage of the average model size, the height
+    `max_i y_i - min_i y_i` of the aligned test shapes (eq. 4.9).
+
+    **Arguments:**
+    - `align`: how test shapes enter the model frame. `"mean"` (default): aligned onto the
+      model's mean and projected into its tangent space, exactly as `geometry.procrustes`
+      placed the training shapes; `"fit"`: the pose of `model.fit_points` (iterated
+      align-project-constrain); `"none"`: taken as already aligned.
     """
     test_shapes = check_points(
         test_shapes, "test_shapes", rank=3, dims=(model.n_dims,), n_landmarks=model.n_landmarks
     )
+    if align not in ALIGN_MODES:
+        raise ValueError(f"align: expected one of {ALIGN_MODES}, got {align!r}")
     return _accuracy(model, test_shapes, align)
 
 
-@jax.jit
-def _accuracy_aligned(model, shapes):
+@eqx.filter_jit
+def _accuracy(model, shapes, align):
+    if align == "mean":
+        shapes, _ = align_shapes(shapes, model.mean, tangent=True)
+    elif align == "fit":
+        poses = jax.vmap(lambda x: model.fit_points(x)[1])(shapes)
+        shapes = jax.vmap(lambda p, x: p.inverse().apply(x))(poses, shapes)
     projected = jax.vmap(model.project)(shapes)
     per_shape = jnp.mean(jnp.linalg.norm(projected - shapes, axis=-1), axis=-1)
     d = jnp.mean(per_shape)
     size = jnp.mean(_height(shapes))
     return Accuracy(100.0 * d / size, d, size, per_shape)
-
-
-def _accuracy(model, shapes, align):
-    if align:
-        shapes, _ = jax.jit(align_shapes)(shapes, model.mean)
-    return _accuracy_aligned(model, shapes)
 
 
 def global_space(model: AbstractShapeModel) -> PDM:
@@ -115,6 +124,7 @@ def specificity(
     - `model`: any shape model with the same landmarks as `space`.
     - `truth`: `(K, N, d)` valid shapes standing for the ground-truth valid shape region.
     - `space`: the global PCA space (default `global_space(model)`).
+    - `align`: align the truth onto the space's mean (tangent projection, as in training).
     """
     key = check_key(key)
     space = global_space(model) if space is None else space
@@ -131,7 +141,7 @@ def specificity(
     if percentile > 100:
         raise ValueError(f"percentile: expected a value in [0, 100], got {percentile}")
     if align:
-        truth, _ = jax.jit(align_shapes)(truth, space.mean)
+        truth, _ = jax.jit(align_shapes, static_argnums=3)(truth, space.mean, None, True)
     return _specificity(key, model, space, truth, n_samples, extent, percentile, chunk_size)
 
 

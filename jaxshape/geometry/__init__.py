@@ -8,6 +8,7 @@ from ._procrustes import align_shapes as align_shapes
 from ._procrustes import centroid_size as centroid_size
 from ._procrustes import landmark_weights as landmark_weights
 from ._procrustes import procrustes as procrustes
+from ._procrustes import tangent_scale as tangent_scale
 from ._similarity import AbstractSimilarity as AbstractSimilarity
 from ._similarity import Similarity2D as Similarity2D
 from ._similarity import Similarity3D as Similarity3D

@@ -10,6 +10,13 @@ Models - their training and application* (CVIU 61, 1995), §3:
 3. re-estimate the mean, then re-normalise it: align it to `x0` by rotation and translation
    only and rescale it to unit size (without this the mean would shrink or drift);
 4. repeat until the mean moves by less than `tol`.
+
+With `tangent=True` (the default) each aligned example is then projected into the tangent
+space of the mean, `x <- x |x̄|² / (x · x̄)` (Cootes et al. 1995, the Appendix; *Statistical
+Models of Appearance*, §4.1.1). At convergence the mean of the aligned examples then *is*
+the mean `x̄`, so a model's mean and its alignment frame coincide: a training shape aligned
+onto the model's mean again (`align_shapes(..., tangent=True)`) lands exactly where the
+model saw it.
 """
 
 from __future__ import annotations
@@ -66,26 +73,43 @@ def _rigid_part(pose):
     return Similarity3D(jnp.zeros_like(pose.translation), jnp.ones_like(pose.scale), pose.rotation)
 
 
+def tangent_scale(aligned: Float[Array, "N d"], mean: Float[Array, "N d"]) -> Float[Array, ""]:
+    """The factor `|x̄|² / (x · x̄)` that projects an aligned shape into the mean's tangent
+    space (both centred at the origin)."""
+    dot = jnp.sum(aligned * mean)
+    return jnp.sum(mean * mean) / jnp.where(dot != 0, dot, 1.0)
+
+
 def align_shapes(
     shapes: Float[Array, "E N d"],
     target: Float[Array, "N d"],
     weights: Float[Array, " N"] | None = None,
+    tangent: bool = False,
 ) -> tuple[Float[Array, "E N d"], AbstractSimilarity]:
-    """Align every shape onto one target shape by weighted least squares similarity.
+    """Align every shape onto one target shape by weighted least squares similarity, and with
+    `tangent=True` project it into the target's tangent space (the target must be centred, as
+    a model's mean is). Pure; not validated.
 
     **Returns:** `(aligned, poses)` with `aligned[e] = poses[e].apply(shapes[e])`.
     """
-    poses = jax.vmap(estimate_similarity, in_axes=(0, None, None))(shapes, target, weights)
-    aligned = jax.vmap(lambda p, x: p.apply(x))(poses, shapes)
-    return aligned, poses
+
+    def one(x):
+        pose = estimate_similarity(x, target, weights)
+        if tangent:  # scale about the origin: f (s R x + t)
+            f = tangent_scale(pose.apply(x), target)
+            pose = eqx.tree_at(lambda q: (q.scale, q.translation), pose,
+                               (pose.scale * f, pose.translation * f))
+        return pose.apply(x), pose
+
+    return jax.vmap(one)(shapes)
 
 
 @eqx.filter_jit
-def _gpa(shapes, w, reference, tol, max_iter, keep_scale):
+def _gpa(shapes, w, reference, tol, max_iter, keep_scale, tangent):
     x0 = _centre_and_normalise(shapes[reference], w)
 
     def step(mean):
-        aligned, _ = align_shapes(shapes, mean, w)
+        aligned, _ = align_shapes(shapes, mean, w, tangent)
         new = jnp.mean(aligned, axis=0)
         new = _rigid_part(estimate_similarity(new, x0, w)).apply(new)
         return _centre_and_normalise(new, w)
@@ -103,7 +127,9 @@ def _gpa(shapes, w, reference, tol, max_iter, keep_scale):
     n_iter, mean, _ = jax.lax.while_loop(cond, body, (jnp.asarray(0), x0, inf))
     if keep_scale:
         mean = mean * jnp.mean(jax.vmap(centroid_size, in_axes=(0, None))(shapes, w))
-    aligned, poses = align_shapes(shapes, mean, w)
+    aligned, poses = align_shapes(shapes, mean, w, tangent)
+    if tangent:  # at convergence this equals `mean`; take it exactly, to rounding
+        mean = jnp.mean(aligned, axis=0)
     return aligned, mean, poses, n_iter
 
 
@@ -112,6 +138,7 @@ def procrustes(
     weights: ArrayIn | None = None,
     *,
     scale: str = "mean",
+    tangent: bool = True,
     reference: int = 0,
     tol: float = 1e-6,
     max_iter: int = 100,
@@ -127,6 +154,7 @@ def procrustes(
     - `weights`: optional `(N,)` non-negative landmark weights, e.g. from `landmark_weights`.
     - `scale`: `"mean"` (default) gives the mean the average centroid size of the inputs, so
       the model frame stays in pixels; `"unit"` gives it unit centroid size (Cootes' choice).
+    - `tangent`: project the aligned examples into the mean's tangent space (see above).
     - `reference`: index of the example whose orientation fixes the model frame.
     - `tol`: convergence threshold on the RMS movement of the unit-size mean.
     - `max_iter`: iteration cap.
@@ -145,7 +173,7 @@ def procrustes(
     tol = check_positive_float(tol, "tol")
     max_iter = check_positive_int(max_iter, "max_iter")
     aligned, mean, poses, _ = _gpa(shapes, w.astype(shapes.dtype), reference, tol, max_iter,
-                                   scale == "mean")
+                                   scale == "mean", bool(tangent))
     return ProcrustesResult(aligned, mean, poses)
 
 

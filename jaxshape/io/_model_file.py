@@ -403,7 +403,7 @@ def load(path: str | os.PathLike, expected_type: type | str | None = None):
         else:
             ok, wanted = issubclass(cls, expected_type), expected_type.__name__
         if not ok:
-            raise ValueError(f"{path}: holds a {model_type}, expected a {wanted}")
+            raise ValueError(f"{path}: holds a model of type {model_type}, expected {wanted}")
 
     used: set[str] = set()
     entry = {"kind": "module", "type": model_type, "fields": header.get("fields")}

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..geometry import AbstractSimilarity
+from ..geometry import AbstractSimilarity, estimate_similarity
 
 
 class AbstractShapeModel(eqx.Module):
@@ -66,6 +66,26 @@ class AbstractShapeModel(eqx.Module):
     def instance(self, b: Float[Array, " t"], pose: AbstractSimilarity) -> Float[Array, "N d"]:
         """A model instance in the image frame, Heap (1998) eq. 2.3: `X = M(s, θ)[x(b)] + X_c`."""
         return pose.apply(self.from_params(b))
+
+    def fit_points(
+        self, points: Float[Array, "N d"], n_iter: int = 5
+    ) -> tuple[Float[Array, " t"], AbstractSimilarity]:
+        """Pose and constrained parameters that best fit image-frame points.
+
+        Cootes et al. (1995) §4: from `b = 0`, repeat `n_iter` times: align the model shape
+        `x(b)` to `points` (weighted least-squares similarity), map `points` into the model
+        frame with the inverse pose, project there and constrain. Returns `(b, pose)` with
+        `points ≈ pose.apply(from_params(b))`.
+        """
+
+        def step(b, _):
+            pose = estimate_similarity(self.from_params(b), points)
+            y = pose.inverse().apply(points)
+            return self.constrain(self.to_params(y)), None
+
+        b0 = self.constrain(self.to_params(self.mean))
+        b, _ = jax.lax.scan(step, b0, None, length=n_iter)
+        return b, estimate_similarity(self.from_params(b), points)
 
     def residual_to_params(
         self, x: Float[Array, "N d"], dx: Float[Array, "N d"]

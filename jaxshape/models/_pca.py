@@ -46,6 +46,8 @@ def n_modes_for_variance(variances, fraction: float) -> int:
     """The smallest `t` whose leading `t` eigenvalues hold at least `fraction` of the total."""
     v = np.asarray(variances, dtype=np.float64)
     total = v.sum()
+    if fraction >= 1.0:
+        return len(v)
     if total <= 0:
         return 1
     cum = np.cumsum(v) / total

@@ -13,11 +13,11 @@ from jaxtyping import install_import_hook  # noqa: E402
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 with install_import_hook("jaxshape", "_typechecker.check"):
-    import jaxshape.geometry  # noqa: F401
-    import jaxshape.models  # noqa: F401
     import jaxshape.data  # noqa: F401
     import jaxshape.eval  # noqa: F401
+    import jaxshape.geometry  # noqa: F401
     import jaxshape.io  # noqa: F401
+    import jaxshape.models  # noqa: F401
 
 
 @pytest.fixture

@@ -82,10 +82,9 @@ def test_lamp10_angles_ranges_and_meaning(getkey):
     beta = np.rad2deg(_wrap(a1 + a2 + a3))
     assert abs(np.mean(beta) + 90.0) < 4.0 and abs(np.std(beta) - 20.0) < 3.0
     x = np.asarray(lamps.shapes, dtype=np.float64)
-    np.testing.assert_allclose(
-        x[:, :3], np.broadcast_to(x[:1, :3], (400, 3, 2)), atol=1e-4
-    )  # base fixed without pose
-    np.testing.assert_allclose(x[0, 0], [160.0 - 30.0, 200.0], atol=1e-4)  # y flipped, (160, 200)
+    # Without pose jitter the base sits still at (160, 200), y flipped (P1 above the base).
+    base = np.array([[130.0, 200.0], [190.0, 200.0], [160.0, 180.0]])
+    np.testing.assert_allclose(x[:, :3], np.broadcast_to(base, (400, 3, 2)), atol=1e-4)
     np.testing.assert_allclose(_wrap(_direction(x[:, 4] - x[:, 2]) - a1), 0.0, atol=1e-4)
     phi2 = _direction(x[:, 6] - x[:, 4])
     np.testing.assert_allclose(_wrap(phi2 - (a1 + a2)), 0.0, atol=1e-4)
@@ -101,8 +100,8 @@ def test_lamp10_mapping_angles_track_the_joints(getkey):
     joint = {3: 0, 4: 0, 5: 1, 6: 1, 7: 2, 8: 2, 9: 2}
     for p, (c, a) in data.LAMP10_MAPPING.items():
         assert tuple(sorted((p, c))) in rigid and tuple(sorted((c, a))) in rigid
-        # The polar angle of p about c, from the axis c -> a, moves with one joint only (the
-        # image y flip turns it clockwise): angle + joint angle is constant over the set.
+        # The polar angle of p about c, from the axis c -> a (the hybrid PDM's parameter),
+        # moves with one joint only: angle - joint angle is constant over the set.
         theta = _direction(x[:, p] - x[:, c]) - _direction(x[:, a] - x[:, c])
         offset = _wrap(theta - np.asarray(lamps.angles[:, joint[p]], dtype=np.float64))
         np.testing.assert_allclose(_wrap(offset - offset[0]), 0.0, atol=1e-3, err_msg=str(p))
@@ -117,7 +116,7 @@ def test_lamp10_noise_level(getkey):
     assert abs(np.std(residual) - 2.0) < 0.1 and abs(np.mean(residual)) < 0.1
 
 
-def test_lamp10_jit_and_vmap(getkey):
+def test_lamp10_vmap_over_keys_and_noise(getkey):
     keys = jax.random.split(getkey(), 3)
     noise = jnp.array([0.0, 1.0, 0.5])
     batched = jax.vmap(lambda k, s: data.lamp10(k, 30, s))(keys, noise)
@@ -201,8 +200,8 @@ def test_lamp49_noise_and_valid_samples(getkey):
     assert valid.shape == (20, 49, 2)
     for name, index in data.LAMP49_PARTS.items():
         d = _pairwise(valid[:, index])
-        np.testing.assert_allclose(d, np.broadcast_to(_pairwise(template[index]), d.shape),
-                                   atol=2e-3, err_msg=name)  # fmt: skip
+        expected = np.broadcast_to(_pairwise(template[index]), d.shape)
+        np.testing.assert_allclose(d, expected, atol=2e-3, err_msg=name)
     assert not np.allclose(valid[0], valid[1])
 
 
@@ -229,16 +228,19 @@ def test_pivoting_arm_is_a_rotation_about_the_pivot(getkey):
         d = angles[e] - angles[0]
         rot = np.array([[np.cos(d), -np.sin(d)], [np.sin(d), np.cos(d)]])
         np.testing.assert_allclose(limb[e], (limb[0] - pivot) @ rot.T + pivot, atol=1e-3)
-    # angle 0 lies along +x: the arm's centroid is on the pivot's horizontal axis
+    # Angle 0 lies along +x: the arm's centroid is on the pivot's horizontal axis.
     centroid = (limb - pivot).mean(axis=1)
-    np.testing.assert_allclose(_wrap(np.arctan2(centroid[:, 1], centroid[:, 0]) - angles), 0.0,
-                               atol=1e-4)  # fmt: skip
+    direction = np.arctan2(centroid[:, 1], centroid[:, 0])
+    np.testing.assert_allclose(_wrap(direction - angles), 0.0, atol=1e-4)
+
+
+def _arm_trials(keys, sigma_a):
+    """Many pivoting-arm trials at once, as the benchmarks run them (one compile, shared)."""
+    return jax.vmap(lambda k, s: data.pivoting_arm(k, s, 3.0, 20, 32))(keys, sigma_a)
 
 
 def test_pivoting_arm_statistics_and_odd_count(getkey):
-    trials = jax.vmap(lambda k: data.pivoting_arm(k, 8.0, 3.0, 20, 32))(
-        jax.random.split(getkey(), 150)
-    )
+    trials = _arm_trials(jax.random.split(getkey(), 150), jnp.full(150, 8.0))
     assert abs(np.rad2deg(np.std(np.asarray(trials.angles))) - 8.0) < 0.4
     odd = data.pivoting_arm(getkey(), sigma_a=0.0, sigma_n=3.0, n_examples=20, n_landmarks=33)
     assert odd.body_index.shape == (16,) and odd.arm_index.shape == (17,)
@@ -250,10 +252,10 @@ def test_pivoting_arm_statistics_and_odd_count(getkey):
 
 
 def test_pivoting_arm_vmap_and_jit(getkey):
-    keys = jax.random.split(getkey(), 6)
-    sigmas = jnp.linspace(0.0, 10.0, 6)
-    batched = jax.vmap(lambda k, s: data.pivoting_arm(k, s, 3.0, 20, 32))(keys, sigmas)
-    assert batched.shapes.shape == (6, 20, 32, 2) and batched.angles.shape == (6, 20)
+    keys = jax.random.split(getkey(), 150)
+    sigmas = jnp.linspace(0.0, 10.0, 150)
+    batched = _arm_trials(keys, sigmas)
+    assert batched.shapes.shape == (150, 20, 32, 2) and batched.angles.shape == (150, 20)
     np.testing.assert_array_equal(batched.angles[0], 0.0)
     eager = data.pivoting_arm(keys[2], float(sigmas[2]), 3.0)
     np.testing.assert_allclose(batched.shapes[2], eager.shapes, atol=1e-4)

@@ -70,7 +70,8 @@ def test_specificity(getkey):
     spec = ev.specificity(getkey(), pdm, truth, n_samples=2000)
     # direct: the same random points, constrained, against the projected truth
     c = jax.vmap(pdm.to_params)(g.align_shapes(truth, pdm.mean, tangent=True)[0])
-    d = np.min(np.linalg.norm(np.asarray(spec.constrained)[:, None] - np.asarray(c)[None], axis=-1), 1)
+    diff = np.asarray(spec.constrained)[:, None] - np.asarray(c)[None]
+    d = np.min(np.linalg.norm(diff, axis=-1), 1)
     np.testing.assert_allclose(spec.distances, d, rtol=1e-3, atol=1e-3)
     np.testing.assert_allclose(spec.error, np.percentile(d, 90), rtol=1e-3)
     assert np.all(np.abs(np.asarray(spec.constrained)) <= 3 * np.asarray(pdm.sd) + 1e-4)

@@ -83,9 +83,10 @@ def pivoting_arm(
 ) -> PivotingArmSet:
     """Training shapes of a fixed body with one pivoting arm (Heap 1998, §3.4.2, Fig. 3.10).
 
-    The arm angle of each example is drawn from `N(0, σ_a)` (degrees) and every landmark gets
-    additive Gaussian noise `N(0, σ_n²)` (pixels). Jit- and vmap-able over keys, with `sigma_a`
-    and `sigma_n` possibly traced; `n_examples` and `n_landmarks` are static.
+    The arm angle of each example is Gaussian with mean 0 and standard deviation `σ_a` degrees;
+    every landmark gets additive Gaussian noise of standard deviation `σ_n` pixels. Jit- and
+    vmap-able over keys, with `sigma_a` and `sigma_n` possibly traced; `n_examples` and
+    `n_landmarks` are static.
 
     **Arguments:**
     - `key`: a `jax.random` key.

@@ -52,11 +52,10 @@ def _uniform_box(key, n: int, low, high):
     return jax.random.uniform(key, (n, 2), minval=low, maxval=high)
 
 
-def _annulus_sector(key, n: int, r_in, r_out, theta_low, theta_high):
-    """`n` points uniform by area in an annular sector (area-correct radius: `sqrt` of U)."""
-    k_r, k_theta = jax.random.split(key)
-    r = jnp.sqrt(jax.random.uniform(k_r, (n,), minval=r_in**2, maxval=r_out**2))
-    theta = jax.random.uniform(k_theta, (n,), minval=theta_low, maxval=theta_high)
+def _annulus_sector(u, r_in, r_out, theta_low, theta_high):
+    """Map uniforms `u (n, 2)` in [0, 1) to points uniform by area in an annular sector."""
+    r = jnp.sqrt(r_in**2 + (r_out**2 - r_in**2) * u[:, 0])
+    theta = theta_low + (theta_high - theta_low) * u[:, 1]
     return jnp.stack([r * jnp.cos(theta), r * jnp.sin(theta)], axis=-1)
 
 
@@ -91,7 +90,8 @@ def thick_circle(
 def _thick_circle(key, n_train: int, n_test: int, radius, thickness) -> PointSet:
     k_train, k_test = jax.random.split(key)
     half = thickness / 2
-    train = _annulus_sector(k_train, n_train, radius - half, radius + half, 0.0, 2 * math.pi)
+    u = jax.random.uniform(k_train, (n_train, 2))
+    train = _annulus_sector(u, radius - half, radius + half, 0.0, 2 * math.pi)
     test = _uniform_box(k_test, n_test, -1.5 * radius, 1.5 * radius)
     return PointSet(train, test)
 
@@ -152,20 +152,23 @@ def thick_u(
 @functools.partial(jax.jit, static_argnums=(1, 2))
 def _thick_u(key, n_train: int, n_test: int, radius, thickness, arm_length) -> PointSet:
     half = thickness / 2
-    k_part, k_bend, k_strip, k_cap, k_test = jax.random.split(key, 5)
+    k_train, k_test = jax.random.split(key)
+    # One uniform picks the piece, two place the point in it (few random calls: each is a
+    # sizeable piece of compiled code on CPU).
+    u = jax.random.uniform(k_train, (n_train, 3))
 
     # Disjoint pieces: half-annulus (y < 0), left/right strips (0 <= y <= L), caps (y > L).
     strip_area = thickness * arm_length
     cap_area = math.pi * half**2 / 2
     areas = jnp.stack([math.pi * radius * thickness, strip_area, strip_area, cap_area, cap_area])
-    part = jax.random.categorical(k_part, jnp.log(areas / jnp.sum(areas)), shape=(n_train,))
+    edges = jnp.cumsum(areas) / jnp.sum(areas)
+    part = jnp.minimum(jnp.searchsorted(edges, u[:, 0], side="right"), 4)
 
     zero = jnp.zeros_like(radius)
-    bend = _annulus_sector(k_bend, n_train, radius - half, radius + half, math.pi, 2 * math.pi)
-    strip = jax.random.uniform(
-        k_strip, (n_train, 2), minval=jnp.stack([-half, zero]), maxval=jnp.stack([half, arm_length])
-    )
-    cap = _annulus_sector(k_cap, n_train, zero, half, 0.0, math.pi) + jnp.stack([zero, arm_length])
+    uv = u[:, 1:]
+    bend = _annulus_sector(uv, radius - half, radius + half, math.pi, 2 * math.pi)
+    strip = jnp.stack([(2.0 * uv[:, 0] - 1.0) * half, uv[:, 1] * arm_length], axis=-1)
+    cap = _annulus_sector(uv, zero, half, 0.0, math.pi) + jnp.stack([zero, arm_length])
     left = jnp.stack([-radius, zero])
     right = jnp.stack([radius, zero])
     candidates = jnp.stack([bend, strip + left, strip + right, cap + left, cap + right])

@@ -13,6 +13,8 @@ from typing import NamedTuple
 import numpy as np
 from jaxtyping import Float, Int
 
+from ._text import malformed, read_lines
+
 
 class AsfShape(NamedTuple):
     """One shape read from an `.asf` file.
@@ -41,7 +43,7 @@ class AsfShape(NamedTuple):
 
 
 def _fail(path, message: str):
-    return ValueError(f"{path}: malformed .asf file: {message}")
+    return malformed(path, ".asf", message)
 
 
 def _host_image_size(asf_path, host_image: str | None) -> tuple[int, int] | None:
@@ -80,13 +82,7 @@ def read_asf(
         len(image_size) == 2 and all(np.isfinite(v) and v > 0 for v in image_size)
     ):
         raise ValueError(f"image_size: expected (width, height), both > 0, got {image_size!r}")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such .asf file")
-    try:
-        with open(path, encoding="utf-8-sig") as f:
-            raw = f.read().splitlines()
-    except UnicodeDecodeError as exc:
-        raise _fail(path, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    raw = read_lines(path, ".asf")
     lines = [
         (i + 1, line.strip())
         for i, line in enumerate(raw)

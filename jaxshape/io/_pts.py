@@ -23,10 +23,11 @@ import numpy as np
 from jaxtyping import Float
 
 from ._atomic import atomic_write
+from ._text import malformed, read_lines
 
 
 def _fail(path, message: str):
-    return ValueError(f"{path}: malformed .pts file: {message}")
+    return malformed(path, ".pts", message)
 
 
 def read_pts(path: str | os.PathLike) -> Float[np.ndarray, "N 2"]:
@@ -45,13 +46,7 @@ def read_pts(path: str | os.PathLike) -> Float[np.ndarray, "N 2"]:
     the line and what is wrong when it is malformed (no braces, a count different from
     `n_points`, a token that is not a finite number, ...).
     """
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"{path}: no such .pts file")
-    try:
-        with open(path, encoding="utf-8-sig") as f:
-            lines = f.read().splitlines()
-    except UnicodeDecodeError as exc:
-        raise _fail(path, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    lines = read_lines(path, ".pts")
 
     numbered = [(i + 1, line.strip()) for i, line in enumerate(lines) if line.strip()]
     opens = [k for k, (_, line) in enumerate(numbered) if line == "{"]

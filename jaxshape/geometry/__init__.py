@@ -3,6 +3,14 @@
 from ._contour import contour_normals as contour_normals
 from ._contour import resample_polyline as resample_polyline
 from ._contour import signed_area as signed_area
+from ._polar import from_cylindrical as from_cylindrical
+from ._polar import from_polar as from_polar
+from ._polar import from_spherical as from_spherical
+from ._polar import local_frame_3d as local_frame_3d
+from ._polar import to_cylindrical as to_cylindrical
+from ._polar import to_polar as to_polar
+from ._polar import to_spherical as to_spherical
+from ._polar import wrap_angle as wrap_angle
 from ._procrustes import ProcrustesResult as ProcrustesResult
 from ._procrustes import align_shapes as align_shapes
 from ._procrustes import centroid_size as centroid_size

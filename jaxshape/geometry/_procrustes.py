@@ -73,11 +73,17 @@ def _rigid_part(pose):
     return Similarity3D(jnp.zeros_like(pose.translation), jnp.ones_like(pose.scale), pose.rotation)
 
 
-def tangent_scale(aligned: Float[Array, "N d"], mean: Float[Array, "N d"]) -> Float[Array, ""]:
-    """The factor `|x̄|² / (x · x̄)` that projects an aligned shape into the mean's tangent
-    space (both centred at the origin)."""
-    dot = jnp.sum(aligned * mean)
-    return jnp.sum(mean * mean) / jnp.where(dot != 0, dot, 1.0)
+def tangent_scale(
+    aligned: Float[Array, "N d"],
+    mean: Float[Array, "N d"],
+    weights: Float[Array, " N"] | None = None,
+) -> Float[Array, ""]:
+    """The factor `|x̄|²_w / (x · x̄)_w` that projects an aligned shape into the mean's tangent
+    space (both centred at the origin), with the landmark weights of the alignment in the
+    inner products so that zero-weight landmarks do not set the scale."""
+    w = jnp.ones(mean.shape[0], mean.dtype) if weights is None else weights.astype(mean.dtype)
+    dot = jnp.sum(w[:, None] * aligned * mean)
+    return jnp.sum(w[:, None] * mean * mean) / jnp.where(dot != 0, dot, 1.0)
 
 
 def align_shapes(
@@ -96,7 +102,7 @@ def align_shapes(
     def one(x):
         pose = estimate_similarity(x, target, weights)
         if tangent:  # scale about the origin: f (s R x + t)
-            f = tangent_scale(pose.apply(x), target)
+            f = tangent_scale(pose.apply(x), target, weights)
             pose = eqx.tree_at(lambda q: (q.scale, q.translation), pose,
                                (pose.scale * f, pose.translation * f))
         return pose.apply(x), pose

@@ -1,0 +1,112 @@
+"""The Cartesian-Polar Hybrid PDM (Heap 1998, Chapter 3)."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+from jaxtyping import Array, Float
+
+from .._validation import ArrayIn, check_points
+from ._base import AbstractShapeModel
+from ._mapping import CARTESIAN, HybridMapping
+from ._pdm import PDM, prepare_shapes
+
+
+class HybridPDM(AbstractShapeModel):
+    """A PDM in Cartesian-polar hybrid coordinates (Heap 1998, §3.2).
+
+    Every training shape is reparameterised by a `HybridMapping` `q = P(x)` (polar
+    landmarks as `(r, R_p θ)` about their centre, angles from their axis reference, arc-length
+    scaled so PCA sees comparable units, §3.2.1), and a linear PDM is fitted to the `q`.
+    An instance is generated in two stages: `q = q̄ + P b` (eq 2.2), then `x = P⁻¹(q)`,
+    landmarks placed in dependency order. Pivoting parts therefore move on arcs: along every
+    mode a polar landmark keeps its distance from its pivot (up to the linear model's change
+    in `r`).
+
+    **Fields:**
+    - `mean`: `(N, d)` the Cartesian shape of `b = 0`, `P⁻¹(q̄)`.
+    - `mapping`: the calibrated `HybridMapping`.
+    - `linear`: the linear PDM in `q` space (its `mean` is `q̄`, its modes act on `q`).
+    """
+
+    mean: Float[Array, "N d"]
+    mapping: HybridMapping
+    linear: PDM
+
+    @classmethod
+    def fit(
+        cls,
+        shapes: ArrayIn,
+        mapping,
+        variance: float = 0.9,
+        *,
+        n_modes: int | None = None,
+        align: bool = True,
+        weights: ArrayIn | str | None = "cartesian",
+        limit: str = "box",
+        n_sd: float = 3.0,
+    ) -> HybridPDM:
+        """Fit a hybrid PDM.
+
+        **Arguments:**
+        - `shapes`: `(E, N, d)` training shapes.
+        - `mapping`: a `HybridMapping` for `N` landmarks in `d` dimensions (by hand with
+          `HybridMapping.create`, or from `models.pivots.compacter` / `annotator`); it is
+          calibrated here (`R_p`, angle ranges) on the aligned training set.
+        - `weights`: alignment weights. `"cartesian"` (default) aligns on the mapping's
+          Cartesian landmarks alone (the rigid root the polar parts hang from): the polar
+          parameters do not depend on the alignment's rotation or translation, so this
+          minimises what the PCA sees and keeps each example's scale, and so every arm's
+          length, consistent; it falls back to uniform weights when fewer than `d`
+          landmarks are Cartesian. `None` is uniform; or give `(N,)` weights.
+        - `variance`, `n_modes`, `align`, `limit`, `n_sd`: as `PDM.fit`.
+        """
+        if not isinstance(mapping, HybridMapping):
+            raise ValueError(f"mapping: expected a HybridMapping, got {type(mapping).__name__}")
+        shapes = check_points(shapes, "shapes", rank=3)
+        e, n, d = shapes.shape
+        if (n, d) != (mapping.n_landmarks, mapping.dim):
+            raise ValueError(
+                f"mapping: built for {mapping.n_landmarks} landmarks in {mapping.dim}D, but the "
+                f"shapes have {n} landmarks in {d}D"
+            )
+        if isinstance(weights, str):
+            if weights != "cartesian":
+                raise ValueError(
+                    f"weights: expected 'cartesian', None or an array, got {weights!r}"
+                )
+            cart = np.asarray(mapping.kind) == CARTESIAN
+            weights = cart.astype(np.float32) if cart.sum() >= d else None
+        aligned = prepare_shapes(shapes, align, weights)
+        mapping = mapping.calibrate(aligned)
+        q = jax.jit(jax.vmap(mapping.forward))(aligned)
+        linear = PDM.fit(q, variance, n_modes=n_modes, align=False, limit=limit, n_sd=n_sd)
+        return cls(mean=mapping.inverse(linear.mean), mapping=mapping, linear=linear)
+
+    @property
+    def n_params(self) -> int:
+        return self.linear.n_params
+
+    @property
+    def param_sd(self) -> Float[Array, " t"]:
+        return self.linear.sd
+
+    @property
+    def eigenvalues(self) -> Float[Array, " K"]:
+        """The spectrum of the `q`-space PCA; its sum against the Cartesian PDM's is the share
+        of deviation the reparameterisation removes (§3.4.1, Fig 3.6)."""
+        return self.linear.eigenvalues
+
+    def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
+        return self.linear.to_params(self.mapping.forward(x))
+
+    def from_params(self, b: Float[Array, " t"]) -> Float[Array, "N d"]:
+        return self.mapping.inverse(self.linear.from_params(b))
+
+    def constrain(self, b: Float[Array, " t"]) -> Float[Array, " t"]:
+        return self.linear.constrain(b)
+
+    def residual_to_params(self, x: Float[Array, "N d"], dx: Float[Array, "N d"]):
+        """`db = Pᵀ M(dx, x)`: landmark movements mapped into the hybrid frame by eq 3.10
+        (`HybridMapping.residual`), then projected onto the modes (§3.5)."""
+        return self.linear.residual_to_params(None, self.mapping.residual(x, dx))

@@ -24,8 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser(
         "demo",
         help="the main job on built-in data: fit the models, write a report and figures",
-        description="Fit the linear PDM and the quadratic and cubic polynomial regression "
-        "PDMs to the synthetic 10-landmark anglepoise lamp (thesis §3.4.1) and write "
+        description="Fit the linear PDM, the quadratic and cubic polynomial regression "
+        "PDMs and the hybrid PDM to the synthetic 10-landmark anglepoise lamp (thesis §3.4.1) "
+        "and write "
         "report.md, report.json, figures and model files to --out.",
     )
     demo.add_argument("--out", default="jaxshape-demo", help="output folder (default %(default)s)")

@@ -1,8 +1,9 @@
 """`jaxshape demo`: the main job on built-in data.
 
 Today it reproduces the model comparison of Heap (1998) §3.4.1 on the synthetic 10-landmark
-anglepoise lamp: a linear PDM and the quadratic and cubic polynomial regression PDMs are fitted
-to 30 noisy lamp photographs' worth of landmarks; their modes of variation and variance
+anglepoise lamp: a linear PDM, the quadratic and cubic polynomial regression PDMs and the
+Cartesian-polar hybrid PDM (the hand-made mapping of Fig 3.1) are fitted to 30 noisy lamp
+photographs' worth of landmarks; their modes of variation and variance
 curves are drawn, and their accuracy and specificity measured on fresh valid lamps.
 Later issues grow it into the full train-and-track job.
 """
@@ -42,6 +43,8 @@ def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> 
         "PDM": models.PDM.fit(train.shapes, n_modes=4),
         "quadratic PRPDM": models.PolynomialPDM.fit(train.shapes, degree=2, n_levels=4),
         "cubic PRPDM": models.PolynomialPDM.fit(train.shapes, degree=3, n_levels=4),
+        "hybrid PDM": models.HybridPDM.fit(
+            train.shapes, models.HybridMapping.create(10, data.LAMP10_MAPPING), n_modes=4),
     }
     steps.update()
     pdm = fitted["PDM"]
@@ -67,7 +70,8 @@ def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> 
     steps.update()
 
     report = {
-        "experiment": "Heap (1998) §3.4.1: PDM vs polynomial regression PDMs, 10-landmark lamp",
+        "experiment": "Heap (1998) §3.4.1: PDM vs polynomial regression and hybrid PDMs, "
+        "10-landmark lamp",
         "data": "synthetic anglepoise lamp (jaxshape.data.lamp10), 30 training shapes with "
         f"1 px landmark noise; {n_test} fresh noise-free lamps as test and ground truth",
         "seed": seed,
@@ -97,7 +101,7 @@ def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> 
         "",
         "Accuracy: eq. 4.8-4.9 on the test lamps; specificity: eq. 4.10, 90th percentile, in "
         "the linear PDM's parameter space. Figures: `modes.png` (modes at ±2 s.d., Figs "
-        "3.3-3.4), `variance.png` (Fig 3.6).",
+        "3.3-3.5), `variance.png` (Fig 3.6).",
         "",
         f"Finished in {report['seconds']:.1f} s on {report['jax_backend']}.",
         "",

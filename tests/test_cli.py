@@ -50,15 +50,17 @@ def test_demo_quick_writes_every_file(tmp_path):
     out = tmp_path / "demo"
     assert cli.main(["demo", "--quick", "--out", str(out)]) == 0
     expected = {"report.md", "report.json", "modes.png", "variance.png", "PDM.npz",
-                "quadratic_PRPDM.npz", "cubic_PRPDM.npz"}
+                "quadratic_PRPDM.npz", "cubic_PRPDM.npz", "hybrid_PDM.npz"}
     assert expected <= set(os.listdir(out))
     report = json.loads((out / "report.json").read_text())
-    assert set(report["models"]) == {"PDM", "quadratic PRPDM", "cubic PRPDM"}
+    assert set(report["models"]) == {"PDM", "quadratic PRPDM", "cubic PRPDM", "hybrid PDM"}
     assert all_finite(report)
     for r in report["models"].values():
         assert 0 <= r["accuracy_percent"] < 100 and r["specificity_error"] > 0
     pdm = io.load(out / "PDM.npz", expected_type=models.PDM)
     assert pdm.n_params == report["models"]["PDM"]["n_params"]
+    hybrid = io.load(out / "hybrid_PDM.npz", expected_type=models.HybridPDM)
+    assert hybrid.mapping.levels == ((0, 1, 2), (3, 4), (5, 6), (7, 8, 9))
     assert (out / "modes.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not [f for f in os.listdir(out) if f.endswith(".tmp")]
 

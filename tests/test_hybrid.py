@@ -165,3 +165,19 @@ def test_hybrid_fit_rejects_bad_input(lamp):
         models.HybridPDM.fit(lamp.shapes, data.LAMP10_MAPPING)
     with pytest.raises(ValueError, match="weights: expected 'cartesian'"):
         models.HybridPDM.fit(lamp.shapes, LAMP_MAPPING, weights="base")
+
+
+def test_hybrid_is_evaluated_in_its_own_frame():
+    """The hybrid aligns on its Cartesian landmarks; accuracy and specificity must put test
+    shapes into that frame (with uniform-weight alignment the base would land elsewhere)."""
+    from jaxshape import eval as ev
+
+    clean = data.lamp10(jax.random.key(5), n_examples=40, noise=0.0)
+    hyb = models.HybridPDM.fit(clean.shapes, LAMP_MAPPING, 1.0, n_sd=10.0)
+    np.testing.assert_allclose(hyb.alignment_weights, [1.0] * 3 + [0.0] * 7)
+    fresh = data.lamp10(jax.random.key(6), n_examples=20, noise=0.0).shapes
+    assert float(ev.accuracy(hyb, fresh).percent) < 0.5  # its span holds every lamp
+    pdm = models.PDM.fit(clean.shapes, 1.0)
+    assert not ev.same_frame(hyb, pdm) and ev.same_frame(pdm, pdm)
+    spec = ev.specificity(jax.random.key(0), hyb, fresh, space=pdm, n_samples=200)
+    assert np.all(np.isfinite(np.asarray(spec.distances)))

@@ -56,9 +56,9 @@ def accuracy(model: AbstractShapeModel, test_shapes: ArrayIn, *, align: str = "m
 
     **Arguments:**
     - `align`: how test shapes enter the model frame. `"mean"` (default): aligned onto the
-      model's mean and projected into its tangent space, exactly as `geometry.procrustes`
-      placed the training shapes; `"fit"`: the pose of `model.fit_points` (iterated
-      align-project-constrain); `"none"`: taken as already aligned.
+      model's mean with the model's alignment weights and projected into its tangent space,
+      exactly as `geometry.procrustes` placed the training shapes; `"fit"`: the pose of
+      `model.fit_points` (iterated align-project-constrain); `"none"`: taken as aligned.
     """
     test_shapes = check_points(
         test_shapes, "test_shapes", rank=3, dims=(model.n_dims,), n_landmarks=model.n_landmarks
@@ -71,7 +71,7 @@ def accuracy(model: AbstractShapeModel, test_shapes: ArrayIn, *, align: str = "m
 @eqx.filter_jit
 def _accuracy(model, shapes, align):
     if align == "mean":
-        shapes, _ = align_shapes(shapes, model.mean, tangent=True)
+        shapes, _ = align_shapes(shapes, model.mean, model.alignment_weights, True)
     elif align == "fit":
         poses = jax.vmap(lambda x: model.fit_points(x)[1])(shapes)
         shapes = jax.vmap(lambda p, x: p.inverse().apply(x))(poses, shapes)
@@ -114,7 +114,9 @@ def specificity(
     1. Draw `n_samples` *entirely random* points `b_e` of the global PCA space, uniformly in
        the box `±extent √λ_j` of its modes (the thesis does not say how; this box covers
        the linear PDM's own valid region).
-    2. Map each to a shape, constrain it under `model` (`model.project`), map back: `b'_e`.
+    2. Map each to a shape, constrain it under `model` (`model.project`; first aligned into
+       the model's own frame, and back, when the model was aligned differently from the
+       space, e.g. a hybrid PDM aligned on its Cartesian landmarks), map back: `b'_e`.
     3. Project the ground-truth shapes (aligned onto the space's mean) into the same space:
        `c_j`; `t_e = min_j |b'_e - c_j|` over all of them in one chunked pass.
     4. The error is the `percentile`-th percentile of `t_e` (90th, to avoid outliers).
@@ -141,17 +143,39 @@ def specificity(
     if percentile > 100:
         raise ValueError(f"percentile: expected a value in [0, 100], got {percentile}")
     if align:
-        truth, _ = jax.jit(align_shapes, static_argnums=3)(truth, space.mean, None, True)
+        truth, _ = jax.jit(align_shapes, static_argnums=3)(
+            truth, space.mean, space.alignment_weights, True)
     return _specificity(key, model, space, truth, n_samples, extent, percentile, chunk_size)
 
 
+def same_frame(model: AbstractShapeModel, space: AbstractShapeModel) -> bool:
+    """Whether two models put shapes into the same frame (same mean, same alignment
+    weights), decided eagerly so the compiled code has no branch."""
+    if model is space:
+        return True
+    wm, ws = model.alignment_weights, space.alignment_weights
+    if (wm is None) != (ws is None) or (wm is not None and not np.allclose(wm, ws)):
+        return False
+    return bool(np.allclose(np.asarray(model.mean), np.asarray(space.mean), atol=1e-4))
+
+
+def project_in_model_frame(model: AbstractShapeModel, x):
+    """The nearest valid shape to `x` under `model` when `x` is in another frame: `x` is
+    aligned into the model's frame (`model.align`), projected, and mapped back."""
+    y, pose = model.align(x)
+    return pose.inverse().apply(model.project(y))
+
+
 def _specificity(key, model, space, truth, n_samples, extent, percentile, chunk_size):
+    project = model.project if same_frame(model, space) else (
+        lambda x: project_in_model_frame(model, x))
+
     @jax.jit
     def run(key, model, space, truth):
         u = jax.random.uniform(key, (n_samples, space.n_params), minval=-1.0, maxval=1.0)
         b = u * extent * space.sd
         shapes = jax.vmap(space.from_params)(b)
-        constrained = jax.vmap(lambda x: space.to_params(model.project(x)))(shapes)
+        constrained = jax.vmap(lambda x: space.to_params(project(x)))(shapes)
         c = jax.vmap(space.to_params)(truth)
         dist, _ = nearest_neighbours(constrained, c, chunk_size)
         return dist, constrained

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..geometry import AbstractSimilarity, estimate_similarity
+from ..geometry import AbstractSimilarity, align_shapes, estimate_similarity
 
 
 class AbstractShapeModel(eqx.Module):
@@ -35,6 +35,18 @@ class AbstractShapeModel(eqx.Module):
     @property
     def n_dims(self) -> int:
         return self.mean.shape[1]
+
+    @property
+    def alignment_weights(self) -> Float[Array, " N"] | None:
+        """The landmark weights that put shapes into this model's frame (None: uniform)."""
+        return getattr(self, "weights", None)
+
+    def align(self, points: Float[Array, "N d"]) -> tuple[Float[Array, "N d"], AbstractSimilarity]:
+        """Put an image-frame shape into the model frame as the training shapes were put:
+        aligned onto the mean with the model's weights, in the mean's tangent space.
+        Returns `(aligned, pose)` with `aligned = pose.apply(points)`."""
+        aligned, poses = align_shapes(points[None], self.mean, self.alignment_weights, True)
+        return aligned[0], jax.tree.map(lambda leaf: leaf[0], poses)
 
     @property
     @abc.abstractmethod
@@ -79,13 +91,13 @@ class AbstractShapeModel(eqx.Module):
         """
 
         def step(b, _):
-            pose = estimate_similarity(self.from_params(b), points)
+            pose = estimate_similarity(self.from_params(b), points, self.alignment_weights)
             y = pose.inverse().apply(points)
             return self.constrain(self.to_params(y)), None
 
         b0 = self.constrain(self.to_params(self.mean))
         b, _ = jax.lax.scan(step, b0, None, length=n_iter)
-        return b, estimate_similarity(self.from_params(b), points)
+        return b, estimate_similarity(self.from_params(b), points, self.alignment_weights)
 
     def residual_to_params(
         self, x: Float[Array, "N d"], dx: Float[Array, "N d"]

@@ -27,11 +27,13 @@ class HybridPDM(AbstractShapeModel):
     - `mean`: `(N, d)` the Cartesian shape of `b = 0`, `P⁻¹(q̄)`.
     - `mapping`: the calibrated `HybridMapping`.
     - `linear`: the linear PDM in `q` space (its `mean` is `q̄`, its modes act on `q`).
+    - `weights`: the alignment weights of the training shapes (see `fit`), or None.
     """
 
     mean: Float[Array, "N d"]
     mapping: HybridMapping
     linear: PDM
+    weights: Float[Array, " N"] | None = None
 
     @classmethod
     def fit(
@@ -77,11 +79,12 @@ class HybridPDM(AbstractShapeModel):
                 )
             cart = np.asarray(mapping.kind) == CARTESIAN
             weights = cart.astype(np.float32) if cart.sum() >= d else None
-        aligned = prepare_shapes(shapes, align, weights)
+        aligned, weights = prepare_shapes(shapes, align, weights)
         mapping = mapping.calibrate(aligned)
         q = jax.jit(jax.vmap(mapping.forward))(aligned)
         linear = PDM.fit(q, variance, n_modes=n_modes, align=False, limit=limit, n_sd=n_sd)
-        return cls(mean=mapping.inverse(linear.mean), mapping=mapping, linear=linear)
+        return cls(mean=mapping.inverse(linear.mean), mapping=mapping, linear=linear,
+                   weights=weights)
 
     @property
     def n_params(self) -> int:

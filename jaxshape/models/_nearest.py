@@ -21,10 +21,12 @@ class NearestExample(AbstractShapeModel):
     **Fields:**
     - `mean`: `(N, d)` mean of the (aligned) training shapes.
     - `examples`: `(E, N*d)` the training examples as parameter vectors.
+    - `weights`: the alignment weights of the training shapes, or None.
     """
 
     mean: Float[Array, "N d"]
     examples: Float[Array, "E D"]
+    weights: Float[Array, " N"] | None = None
 
     def __check_init__(self):
         n, d = self.mean.shape
@@ -36,10 +38,10 @@ class NearestExample(AbstractShapeModel):
     @classmethod
     def fit(cls, shapes: ArrayIn, *, align: bool = True, weights: ArrayIn | None = None):
         """Memorise a training set (aligned by generalised Procrustes unless `align=False`)."""
-        aligned = prepare_shapes(shapes, align, weights)
+        aligned, weights = prepare_shapes(shapes, align, weights)
         e, n, d = aligned.shape
         mean = jnp.mean(aligned, axis=0)
-        return cls(mean=mean, examples=(aligned - mean).reshape(e, n * d))
+        return cls(mean=mean, examples=(aligned - mean).reshape(e, n * d), weights=weights)
 
     @property
     def n_params(self) -> int:

@@ -6,7 +6,13 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._validation import ArrayIn, check_points, check_positive_float, check_positive_int
+from .._validation import (
+    ArrayIn,
+    check_points,
+    check_positive_float,
+    check_positive_int,
+    check_weights,
+)
 from ..geometry import procrustes
 from ._base import AbstractShapeModel
 from ._pca import n_modes_for_variance, pca
@@ -25,13 +31,17 @@ def check_variance_fraction(variance, name: str = "variance") -> float:
 
 
 def prepare_shapes(shapes, align: bool, weights):
-    """Validate a training set and align it (generalised Procrustes) unless told it is aligned."""
+    """Validate a training set and its alignment weights, and align it (generalised
+    Procrustes) unless told it is aligned. Returns `(aligned, weights)`, the weights as a
+    float32 array or None."""
     shapes = check_points(shapes, "shapes", rank=3)
     if shapes.shape[0] < 2:
         raise ValueError(f"shapes: expected at least 2 examples, got {shapes.shape[0]}")
+    if weights is not None:
+        weights = check_weights(weights, "weights", shapes.shape[1]).astype(jnp.float32)
     if align:
-        return procrustes(shapes, weights).aligned
-    return shapes
+        return procrustes(shapes, weights).aligned, weights
+    return shapes, weights
 
 
 class PDM(AbstractShapeModel):
@@ -50,6 +60,8 @@ class PDM(AbstractShapeModel):
     - `variances`: `(t,)` eigenvalues `λ_j` of the retained modes.
     - `eigenvalues`: `(K,)` the whole spectrum, `K = min(E - 1, N*d)`, for variance curves.
     - `limit`, `n_sd`: the constraint (static).
+    - `weights`: `(N,)` the landmark weights the training shapes were aligned with, or None
+      (uniform); shapes entering the model frame are aligned the same way.
     """
 
     mean: Float[Array, "N d"]
@@ -58,6 +70,7 @@ class PDM(AbstractShapeModel):
     eigenvalues: Float[Array, " K"]
     limit: str = eqx.field(static=True, default="box")
     n_sd: float = eqx.field(static=True, default=3.0)
+    weights: Float[Array, " N"] | None = None
 
     def __check_init__(self):
         n, d = self.mean.shape
@@ -104,7 +117,7 @@ class PDM(AbstractShapeModel):
             raise ValueError(f"limit: expected one of {LIMITS}, got {limit!r}")
         n_sd = check_positive_float(n_sd, "n_sd")
         variance = check_variance_fraction(variance)
-        aligned = prepare_shapes(shapes, align, weights)
+        aligned, weights = prepare_shapes(shapes, align, weights)
         e, n, d = aligned.shape
         max_modes = min(e - 1, n * d)
         if n_modes is not None:
@@ -123,6 +136,7 @@ class PDM(AbstractShapeModel):
             eigenvalues=result.variances,
             limit=limit,
             n_sd=n_sd,
+            weights=weights,
         )
 
     @property

@@ -99,9 +99,9 @@ class PolynomialPDM(AbstractShapeModel):
         pca_variance = check_variance_fraction(pca_variance, "pca_variance")
         n_sd = check_positive_float(n_sd, "n_sd")
         solver_steps = check_positive_int(solver_steps, "solver_steps")
-        aligned = prepare_shapes(shapes, align, weights)
+        aligned, weights = prepare_shapes(shapes, align, weights)
         e = aligned.shape[0]
-        pdm = PDM.fit(aligned, pca_variance, align=False, n_sd=n_sd)
+        pdm = PDM.fit(aligned, pca_variance, align=False, n_sd=n_sd, weights=weights)
         t = pdm.n_params
         if n_levels is not None:
             n_levels = check_positive_int(n_levels, "n_levels")
@@ -155,6 +155,10 @@ class PolynomialPDM(AbstractShapeModel):
     @property
     def n_params(self) -> int:
         return self.directions.shape[0]
+
+    @property
+    def alignment_weights(self):
+        return self.pdm.weights
 
     @property
     def param_sd(self) -> Float[Array, " M"]:

@@ -164,3 +164,24 @@ def test_hpdm_rejects_bad_input(circle):
         models.HPDM.fit(jax.random.key(0), shapes, overlap=-1.0, align=False)
     with pytest.raises(ValueError, match="key: expected a jax.random key"):
         models.HPDM.fit(0, shapes, align=False)
+
+
+def test_select_patches_and_maximally_non_valid(circle):
+    lamp = data.lamp49(jax.random.key(8), n_examples=200).shapes
+    choice = ev.select_patches(jax.random.key(8), lamp, (1, 200 // 10))
+    assert choice.k in (1, 20) and choice.scores.shape == (2,)
+    assert choice.k == choice.ks[int(np.argmin(choice.scores))]
+    assert np.all(np.isfinite(choice.scores))
+    shapes = as_shapes(circle.train[:300])
+    bic = ev.select_patches(jax.random.key(8), shapes, (1, 6), criterion="bic", variance=1.0,
+                             align=False)
+    assert bic.k == 6  # one Gaussian is a poor model of a ring
+    with pytest.raises(ValueError, match="criterion"):
+        ev.select_patches(jax.random.key(8), shapes, (2,), criterion="aic")
+    hpdm = models.HPDM.fit(jax.random.key(9), shapes, k=8, align=False, variance=1.0)
+    spec = ev.specificity(jax.random.key(10), hpdm, as_shapes(circle.train), n_samples=500,
+                          align=False)
+    worst, dist = ev.maximally_non_valid(hpdm.global_pdm, spec, 3)
+    assert worst.shape == (3, 1, 2)
+    np.testing.assert_allclose(dist[0], spec.distances.max())
+    assert np.all(np.diff(np.asarray(dist)) <= 0)

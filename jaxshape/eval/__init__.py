@@ -5,8 +5,11 @@ from ._metrics import Specificity as Specificity
 from ._metrics import accuracy as accuracy
 from ._metrics import deviation_spectrum as deviation_spectrum
 from ._metrics import global_space as global_space
+from ._metrics import maximally_non_valid as maximally_non_valid
 from ._metrics import project_in_model_frame as project_in_model_frame
 from ._metrics import same_frame as same_frame
 from ._metrics import specificity as specificity
 from ._metrics import variance_captured as variance_captured
 from ._nearest import nearest_neighbours as nearest_neighbours
+from ._select_k import PatchChoice as PatchChoice
+from ._select_k import select_patches as select_patches

@@ -226,3 +226,12 @@ def variance_captured(
     total = ref.sum()
     start = 1.0 - own.sum() / total
     return start + np.concatenate([[0.0], np.cumsum(own)]) / total
+
+
+def maximally_non_valid(space: PDM, spec: Specificity, n: int = 5):
+    """The `n` constrained random shapes farthest from every ground-truth shape (§4.4.4,
+    Fig 4.23: "maximally non-valid" shapes): the worst the model lets through. Returns
+    `(shapes (n, N, d), distances (n,))`, worst first."""
+    n = check_positive_int(n, "n")
+    order = jnp.argsort(-spec.distances)[:n]
+    return jax.vmap(space.from_params)(spec.constrained[order]), spec.distances[order]

@@ -8,9 +8,8 @@ import numpy as np
 
 
 def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
+    # no backend is forced: matplotlib falls back to Agg where there is no display, and a
+    # notebook keeps its inline backend so the figures show
     import matplotlib.pyplot as plt
 
     return plt

@@ -82,6 +82,9 @@ def _accuracy(model, shapes, align):
     return Accuracy(100.0 * d / size, d, size, per_shape)
 
 
+_align_tangent = jax.jit(lambda x, mean, w: align_shapes(x, mean, w, True))
+
+
 def global_space(model: AbstractShapeModel) -> PDM:
     """The global PCA space a model's specificity is measured in: the model itself for a
     PDM, else the linear PDM it is built on (`model.pdm` or `model.global_pdm`)."""
@@ -143,8 +146,7 @@ def specificity(
     if percentile > 100:
         raise ValueError(f"percentile: expected a value in [0, 100], got {percentile}")
     if align:
-        truth, _ = jax.jit(align_shapes, static_argnums=3)(
-            truth, space.mean, space.alignment_weights, True)
+        truth, _ = _align_tangent(truth, space.mean, space.alignment_weights)
     return _specificity(key, model, space, truth, n_samples, extent, percentile, chunk_size)
 
 
@@ -166,21 +168,23 @@ def project_in_model_frame(model: AbstractShapeModel, x):
     return pose.inverse().apply(model.project(y))
 
 
+@eqx.filter_jit
+def _specificity_run(key, model, space, truth, n_samples, extent, chunk_size, in_frame):
+    # one compiled function at module level: calls with the same sizes reuse it
+    project = model.project if in_frame else (lambda x: project_in_model_frame(model, x))
+    u = jax.random.uniform(key, (n_samples, space.n_params), minval=-1.0, maxval=1.0)
+    b = u * extent * space.sd
+    shapes = jax.vmap(space.from_params)(b)
+    batch = min(chunk_size, n_samples)
+    constrained = jax.lax.map(lambda x: space.to_params(project(x)), shapes, batch_size=batch)
+    c = jax.vmap(space.to_params)(truth)
+    dist, _ = nearest_neighbours(constrained, c, chunk_size)
+    return dist, constrained
+
+
 def _specificity(key, model, space, truth, n_samples, extent, percentile, chunk_size):
-    project = model.project if same_frame(model, space) else (
-        lambda x: project_in_model_frame(model, x))
-
-    @jax.jit
-    def run(key, model, space, truth):
-        u = jax.random.uniform(key, (n_samples, space.n_params), minval=-1.0, maxval=1.0)
-        b = u * extent * space.sd
-        shapes = jax.vmap(space.from_params)(b)
-        constrained = jax.vmap(lambda x: space.to_params(project(x)))(shapes)
-        c = jax.vmap(space.to_params)(truth)
-        dist, _ = nearest_neighbours(constrained, c, chunk_size)
-        return dist, constrained
-
-    dist, constrained = run(key, model, space, truth)
+    dist, constrained = _specificity_run(key, model, space, truth, n_samples, extent,
+                                         int(chunk_size), same_frame(model, space))
     return Specificity(jnp.percentile(dist, percentile), dist, constrained)
 
 

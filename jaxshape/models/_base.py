@@ -18,6 +18,13 @@ from jaxtyping import Array, Float
 from ..geometry import AbstractSimilarity, align_shapes, estimate_similarity
 
 
+@eqx.filter_jit
+def batch_to_params(model, shapes):
+    """`model.to_params` over a batch of model-frame shapes, compiled once per model type and
+    size (a `jax.jit` of a bound method would compile anew for every fitted model)."""
+    return jax.vmap(model.to_params)(shapes)
+
+
 class AbstractShapeModel(eqx.Module):
     """Base of every shape model.
 

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_key, check_positive_float, check_positive_int
-from ._base import AbstractShapeModel
+from ._base import AbstractShapeModel, batch_to_params
 from ._hpdm import _eig_desc, _local_pcas
 from ._kmeans import kmeans
 from ._patches import Patches
@@ -89,7 +89,7 @@ class ConstraintSurface(AbstractShapeModel):
             raise ValueError(f"k: asked for {k} patches but there are only {e} training shapes")
         frac = 1.0 if space == "shape" else variance
         global_pdm = PDM.fit(aligned, frac, align=False, weights=weights)
-        b = jax.jit(jax.vmap(global_pdm.to_params))(aligned)
+        b = batch_to_params(global_pdm, aligned)
         clusters = kmeans(key, b, k, n_init=n_init)
         origin, cov, n = _local_pcas(b, clusters.centres, clusters.labels, overlap, k)
         vals, vecs = _eig_desc(cov)

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_key, check_positive_float, check_positive_int
-from ._base import AbstractShapeModel
+from ._base import AbstractShapeModel, batch_to_params
 from ._kmeans import kmeans
 from ._patches import Patches
 from ._pdm import PDM, check_variance_fraction, prepare_shapes
@@ -161,7 +161,7 @@ class HPDM(AbstractShapeModel):
         if k > e:
             raise ValueError(f"k: asked for {k} patches but there are only {e} training shapes")
         global_pdm = PDM.fit(aligned, variance, n_modes=n_modes, align=False, weights=weights)
-        b = jax.jit(jax.vmap(global_pdm.to_params))(aligned)
+        b = batch_to_params(global_pdm, aligned)
         if patch_learner == "kmeans":
             clusters = kmeans(key, b, k, n_init=n_init)
             origin, cov, n = _local_pcas(b, clusters.centres, clusters.labels, overlap, k)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import numpy as np
 from jaxtyping import Array, Float
@@ -10,6 +11,11 @@ from .._validation import ArrayIn, check_points
 from ._base import AbstractShapeModel
 from ._mapping import CARTESIAN, HybridMapping
 from ._pdm import PDM, prepare_shapes
+
+
+@eqx.filter_jit
+def _batch_forward(mapping, shapes):
+    return jax.vmap(mapping.forward)(shapes)
 
 
 class HybridPDM(AbstractShapeModel):
@@ -81,7 +87,7 @@ class HybridPDM(AbstractShapeModel):
             weights = cart.astype(np.float32) if cart.sum() >= d else None
         aligned, weights = prepare_shapes(shapes, align, weights)
         mapping = mapping.calibrate(aligned)
-        q = jax.jit(jax.vmap(mapping.forward))(aligned)
+        q = _batch_forward(mapping, aligned)
         linear = PDM.fit(q, variance, n_modes=n_modes, align=False, limit=limit, n_sd=n_sd)
         return cls(mean=mapping.inverse(linear.mean), mapping=mapping, linear=linear,
                    weights=weights)

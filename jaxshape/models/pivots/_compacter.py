@@ -63,8 +63,14 @@ def _candidate_variances(aligned, a, kinds, refs, dim):
     `calibrate` (arc-length scale `R_p` = mean distance, §3.2.1; angle range by the smaller
     s.d., §3.2.2) and `forward` do the work for every candidate in one vectorised pass.
     """
+    n_cand = len(kinds)
+    # pad to a power of two so the eager mapping code sees few distinct sizes (each new size
+    # compiles its primitives once); the padding repeats the first candidate
+    n_pad = 1 << max(n_cand - 1, 0).bit_length()
+    kinds = list(kinds) + [kinds[0]] * (n_pad - n_cand)
+    refs = list(refs) + [refs[0]] * (n_pad - n_cand)
     m = len(refs[0]) + 1
-    idx = np.concatenate([np.full((len(kinds), 1), a), np.asarray(refs)], axis=1).reshape(-1)
+    idx = np.concatenate([np.full((n_pad, 1), a), np.asarray(refs)], axis=1).reshape(-1)
     points = aligned[:, idx]
     spec = {}
     for k, (kind, r) in enumerate(zip(kinds, refs)):
@@ -73,7 +79,7 @@ def _candidate_variances(aligned, a, kinds, refs, dim):
         spec[base] = refs_k if dim == 2 else (KIND_NAMES[kind], *refs_k)
     packed = HybridMapping.create(len(idx), spec, dim=dim).calibrate(points)
     q = np.asarray(jax.vmap(packed.forward)(points), np.float64)[:, ::m]   # (E, K, d)
-    return q.var(axis=0, ddof=1).sum(axis=-1)
+    return q.var(axis=0, ddof=1).sum(axis=-1)[:n_cand]
 
 
 def compacter(

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
+import jax.numpy as jnp
 
 from ..._validation import ArrayIn, check_points
+
+
+def bounding_box_size(mean_shape):
+    """`model_size` without validation, for use inside `jit` / `vmap`."""
+    return jnp.max(jnp.max(mean_shape, axis=0) - jnp.min(mean_shape, axis=0))
 
 
 def model_size(mean_shape: ArrayIn) -> float:
@@ -24,5 +29,4 @@ def model_size(mean_shape: ArrayIn) -> float:
     **Returns:** the size as a Python float, `max_k (max_i x_ik - min_i x_ik)`.
     """
     mean_shape = check_points(mean_shape, "mean_shape", rank=2)
-    x = np.asarray(mean_shape, dtype=np.float64)
-    return float(np.max(x.max(axis=0) - x.min(axis=0)))
+    return float(bounding_box_size(mean_shape))

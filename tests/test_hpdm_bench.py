@@ -1,0 +1,72 @@
+"""The Chapter 4 reproduction scripts (Figs 4.12-4.15): each runs with --quick, prints a
+table ending in an outcome line, writes finite JSON holding that outcome, and a PNG."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def all_finite(obj):
+    if isinstance(obj, dict):
+        return all(all_finite(v) for v in obj.values())
+    if isinstance(obj, list):
+        return all(all_finite(v) for v in obj)
+    if isinstance(obj, float):
+        return math.isfinite(obj)
+    return True
+
+
+def run_quick(script, tmp_path):
+    j, p = tmp_path / "out.json", tmp_path / "out.png"
+    out = subprocess.run(
+        [sys.executable, os.path.join("benchmarks", script), "--quick", "--json", str(j),
+         "--plot", str(p)], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert lines[-1].startswith("wrote ")
+    outcome = lines[-2]
+    assert outcome.startswith("outcome:")
+    result = json.loads(j.read_text())
+    assert result["outcome"] == outcome
+    assert result["params"]["quick"] is True
+    assert all_finite(result)
+    assert all(isinstance(v, bool) for v in result["held"].values())
+    assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    return result
+
+
+@pytest.mark.parametrize("script", ["fig4_12.py", "fig4_13.py", "fig4_14.py", "fig4_15.py"])
+def test_chapter4_benchmark_quick(tmp_path, script):
+    result = run_quick(script, tmp_path)
+    params = result["params"]
+    if script == "fig4_12.py":
+        acc = np.asarray(result["accuracy_percent"]["all"])
+        spec = np.asarray(result["specificity"]["all"])
+        assert acc.shape == (params["n_sets"], len(params["overlaps"]), len(params["ks"]))
+        assert spec.shape == acc.shape
+        assert np.all(acc >= 0) and np.all(spec > 0)
+        assert 0 < result["specificity_floor"] < spec.min()
+    elif script == "fig4_13.py":
+        acc = result["accuracy_percent"]
+        assert acc["linear PDM"]["mean"][0] < acc["nearest training example"]["mean"][0]
+        assert result["ratio_hpdm_to_constraint_surface_k20"] > 0
+        assert result["ratio_hpdm_to_linear_pdm_k20"] > 0
+        for name in result["summary"]:
+            assert len(acc[name]["mean"]) == len(params["ks"])
+    elif script == "fig4_14.py":
+        acc = np.asarray(result["accuracy_percent"]["all"])
+        assert acc.shape == (params["n_sets"], len(params["es"]))
+        assert np.all(acc >= 0)
+    else:
+        for case, scores in result["scores"].items():
+            assert scores["training points"]["inside"] == 1.0, case
+            for s in scores.values():
+                assert 0.0 <= s["inside"] <= 1.0 and s["thickness"] >= 0.0
+        assert "beyond_ends_p99" in result["scores"]["U-15"]["training points"]

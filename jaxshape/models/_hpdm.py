@@ -135,7 +135,10 @@ class HPDM(AbstractShapeModel):
         - `k`: the number of patches; default `E / 10`, the thesis's first guess.
         - `overlap`: `O`: each patch's local PCA uses the `O m_i` training points nearest its
           exemplar, `m_i` the exemplar's cluster size (default 1.5).
-        - `variance` / `n_modes`: the global PCA's size, as `PDM.fit`.
+        - `variance` / `n_modes`: the global PCA's size, as `PDM.fit`. The default 0.9 suits
+          noisy real data; a noise-free synthetic set whose valid region has a few exact
+          dimensions (the 49-landmark lamp has 6) needs them all (`variance=0.999`), or the
+          discarded modes alone cost accuracy before any patch is fitted.
         - `local_variance`: each patch keeps the fewest local modes holding this fraction
           of its variance (at least 90% in the thesis).
         - `radius`: `M`, the patches' Mahalanobis radius (2.0).

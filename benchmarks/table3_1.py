@@ -2,7 +2,8 @@
 
 The thesis counted machine cycles on a MIPS R4400: hybrid PDM ≈ 1.03x the standard PDM,
 quadratic and cubic PRPDM ≈ 6x. We time `from_params` for each model fitted to the
-10-landmark lamp, three ways, all in one run so the ratios to the PDM are comparable:
+10-landmark lamp (the hybrid with the hand-made mapping of Fig 3.1 and with the mapping the
+'compacter' finds), three ways, all in one run so the ratios to the PDM are comparable:
 
 - `call`: one jitted call for one instance (includes dispatch, which dominates);
 - `in_loop`: per instance, 1,000 instances generated one after another inside one compiled
@@ -28,6 +29,10 @@ def fit_models(key, n_modes: int):
         "Standard PDM": models.PDM.fit(train.shapes, n_modes=n_modes),
         "Quadratic PRPDM": models.PolynomialPDM.fit(train.shapes, degree=2, n_levels=n_modes),
         "Cubic PRPDM": models.PolynomialPDM.fit(train.shapes, degree=3, n_levels=n_modes),
+        "Hybrid PDM": models.HybridPDM.fit(
+            train.shapes, models.HybridMapping.create(10, data.LAMP10_MAPPING), n_modes=n_modes),
+        "Hybrid PDM (compacter)": models.HybridPDM.fit(
+            train.shapes, models.pivots.compacter(train.shapes).mapping, n_modes=n_modes),
     }
 
 
@@ -74,12 +79,13 @@ def main():
                      f"{r['batch_ratio']:.2f}"])
     print(_common.table(rows, ["model", "call µs", "in-loop µs", "batch µs", "call x",
                                "in-loop x", "batch x"]))
-    prq = results["Quadratic PRPDM"]["in_loop_ratio"]
-    prc = results["Cubic PRPDM"]["in_loop_ratio"]
-    bq, bc = results["Quadratic PRPDM"]["batch_ratio"], results["Cubic PRPDM"]["batch_ratio"]
-    outcome = (f"outcome: per-instance cost in a compiled loop, quadratic PRPDM {prq:.1f}x and "
-               f"cubic {prc:.1f}x the standard PDM; batched {bq:.1f}x / {bc:.1f}x "
-               "(thesis: about 6x; hybrid 1.03x)")
+    loop = {k: r["in_loop_ratio"] for k, r in results.items()}
+    vec = {k: r["batch_ratio"] for k, r in results.items()}
+    outcome = (f"outcome: per instance in a compiled loop the hybrid costs "
+               f"{loop['Hybrid PDM']:.2f}x the standard PDM, the quadratic / cubic PRPDM "
+               f"{loop['Quadratic PRPDM']:.1f}x / {loop['Cubic PRPDM']:.1f}x; batched "
+               f"{vec['Hybrid PDM']:.2f}x and {vec['Quadratic PRPDM']:.1f}x / "
+               f"{vec['Cubic PRPDM']:.1f}x (thesis: hybrid 1.03x, PRPDMs about 6x)")
     print(outcome)
     if args.plot:
         import matplotlib

@@ -29,8 +29,9 @@ from jaxtyping import Array, Float
 from ..._validation import ArrayIn, check_points, check_positive_float, check_weights
 from ...geometry import procrustes
 from .._mapping import HybridMapping
-from ._pair_pivots import GPA_MAX_ITER, GPA_TOL, pair_pivots
-from ._rigid_sets import _distance_variance, grow_rigid_sets
+from ._pair_pivots import pair_pivots
+from ._prune import prune_sets
+from ._rigid_sets import _distances, distance_variance, grow_rigid_sets
 from ._size import bounding_box_size
 
 #: Relative eigenvalue cut-off of the pivot least squares: in 2D it only guards a pair that
@@ -84,67 +85,8 @@ def _analyse(shapes, weights):
     model size, the mean inter-landmark distance `S̄` and the distance-variance matrix `D`."""
     aligned, mean, _ = procrustes(shapes, weights)
     spread = jnp.sqrt(jnp.mean(jnp.sum((aligned - mean) ** 2, axis=-1), axis=0))
-    n = shapes.shape[1]
-    diff = shapes[:, :, None] - shapes[:, None]
-    off = ~jnp.eye(n, dtype=bool)
-    dist = jnp.where(off, jnp.sqrt(jnp.where(off, jnp.sum(diff * diff, axis=-1), 1.0)), 0.0)
-    mean_distance = jnp.sum(dist) / (shapes.shape[0] * n * (n - 1))
-    return spread, bounding_box_size(mean), mean_distance, _distance_variance(shapes)
-
-
-def _deleted_residuals(x, w, mean):
-    """`(N,)` each landmark's RMS deleted residual: its distance from `mean[i]` once each
-    example is aligned onto `mean` by the least-squares similarity of the *other* weighted
-    landmarks, for every `i` at once. The weighted sums of `estimate_similarity` are
-    down-dated by landmark `i`'s term, so no fit is repeated."""
-    d = x.shape[-1]
-    big_w = jnp.sum(w)
-    w_rest = jnp.maximum(big_w - w, 1e-12)                                  # (N,)
-    sum_x = jnp.einsum("n,end->ed", w, x)
-    sum_t = w @ mean
-    sum_xx = jnp.einsum("n,end->e", w, x * x)
-    cross = jnp.einsum("n,nj,enk->ejk", w, mean, x)                         # Σ w t xᵀ
-    mu_s = (sum_x[:, None] - w[None, :, None] * x) / w_rest[None, :, None]  # (E, N, d)
-    mu_t = (sum_t[None] - w[:, None] * mean) / w_rest[:, None]              # (N, d)
-    cov = (cross[:, None] - w[None, :, None, None] * mean[None, :, :, None] * x[:, :, None, :]
-           - w_rest[None, :, None, None] * mu_t[None, :, :, None] * mu_s[:, :, None, :])
-    var_s = sum_xx[:, None] - w[None] * jnp.sum(x * x, -1) - w_rest[None] * jnp.sum(mu_s**2, -1)
-    var_s = jnp.maximum(var_s, 1e-12)
-    if d == 2:
-        a = (cov[..., 0, 0] + cov[..., 1, 1]) / var_s
-        b = (cov[..., 1, 0] - cov[..., 0, 1]) / var_s
-        lin = jnp.stack([jnp.stack([a, -b], -1), jnp.stack([b, a], -1)], -2)
-    else:
-        u, sing, vt = jnp.linalg.svd(cov)
-        sign = jnp.sign(jnp.linalg.det(u) * jnp.linalg.det(vt))
-        fix = jnp.concatenate([jnp.ones(sign.shape + (2,)),
-                               jnp.where(sign == 0, 1.0, sign)[..., None]], axis=-1)
-        scale = jnp.sum(sing * fix, -1) / var_s
-        lin = scale[..., None, None] * ((u * fix[..., None, :]) @ vt)
-    pred = jnp.einsum("enij,enj->eni", lin, x - mu_s) + mu_t[None]
-    return jnp.sqrt(jnp.mean(jnp.sum((pred - mean[None]) ** 2, axis=-1), axis=0))
-
-
-@jax.jit
-def _prune_step(shapes, masks, bound, exempt):
-    """One pruning step for every set of every trial: the member whose *deleted* residual
-    (`_deleted_residuals`) is largest is dropped if it exceeds `bound` px and the set has
-    more than three members. The plain residual would not do: a far-off intruder has so
-    much leverage that the least-squares frame follows it and the true members take the
-    residual."""
-
-    def one_trial(x, m, b, keep):
-        def one_set(w):
-            mean = procrustes(x, w, tangent=False, tol=GPA_TOL, max_iter=GPA_MAX_ITER).mean
-            return _deleted_residuals(x, w, mean)
-
-        residual = jax.vmap(one_set)(m.astype(x.dtype))              # (G, N)
-        residual = jnp.where(m, residual, -1.0)
-        worst = jnp.argmax(residual, axis=1)
-        drop = (jnp.max(residual, axis=1) > b) & (jnp.sum(m, axis=1) > 3) & ~keep
-        return m & ~(drop[:, None] & (jnp.arange(m.shape[1]) == worst[:, None]))
-
-    return jax.vmap(one_trial)(shapes, masks, bound, exempt)
+    dist, size = _distances(shapes)
+    return spread, bounding_box_size(mean), jnp.mean(size), distance_variance(dist, size)
 
 
 @functools.partial(jax.jit, static_argnames=("rcond",))
@@ -310,15 +252,10 @@ def annotator_batch(
             base_masks[k, list(base)] = True
         exempt = jnp.asarray(np.all(masks | ~base_masks[:, None], axis=-1)
                              & base_masks.any(axis=-1)[:, None])
-        masks = jnp.asarray(masks)
+        # the tolerance of the growing, √threshold of the mean distance, on positions
         bound = jnp.asarray(prune_factor * np.sqrt(opts["rigid_threshold"]) * mean_distance,
                             shapes.dtype)
-        for _ in range(n):
-            pruned = _prune_step(shapes, masks, bound, exempt)
-            if bool(jnp.all(pruned == masks)):
-                break
-            masks = pruned
-        masks = np.asarray(masks)
+        masks = prune_sets(shapes, masks, bound, exempt)
         all_sets = [_sets_of(masks[k], len(all_sets[k])) for k in range(t)]
     stats = _pairs(shapes, jnp.asarray(_masks(all_sets, n)), RCOND[dim])
     stats = [np.asarray(s) for s in stats]
@@ -348,7 +285,11 @@ def annotator(
        `distance_variance_matrix`) sets grow from the other landmarks by eq 3.3 with
        `rigid_threshold`, then again with the base set reintroduced (as a set of its own, and
        as landmarks other sets may take); sets of two landmarks or fewer are dropped and
-       duplicates removed (`grow_rigid_sets`).
+       duplicates removed (`grow_rigid_sets`). Then, our addition, each set except the base
+       set is pruned of members that keep their distances but not their place (`_prune`:
+       e.g. a body landmark in line with an arm), one at a time while a member's deleted
+       residual exceeds `prune_factor` times the growing's tolerance,
+       `√rigid_threshold · S̄` px (`S̄` the mean inter-landmark distance); `None` skips it.
     2. **Pivots** (§3.3.2.2). Each set gets a local frame per example, the inverse of the
        least-squares similarity aligning it onto its mean (eq 3.4); for every pair of sets
        the local points `(u_a, u_b)` minimising eq 3.5 are found at once, a batched linear
@@ -372,13 +313,13 @@ def annotator(
        is polar about the parent's pivot, as the thumb's pivot 6 hangs off pivot 5 in
        Fig 3.9.
 
-    The default `rigid_threshold`, `2.5e-3`, lets a distance vary with an s.d. of 5% of the
-    mean inter-landmark distance (`√2.5e-3 = 0.05`): on the IMM hands (landmarks a few
-    pixels apart in 600-pixel photographs) the palm's and each finger's distances vary by
-    3-6%, while finger-to-palm distances vary by 10% or more as the fingers spread. On
-    synthetic data choose it from the noise: a rigid pair's `D` is about
-    `2 σ_n² / S̄²` (`S̄` the mean inter-landmark distance), and a set's largest `D` about
-    twice that (see `benchmarks/fig3_11.py`).
+    The default `rigid_threshold`, `2.5e-3`, lets a distance within a set vary with an s.d.
+    of 5% of the mean inter-landmark distance (`√2.5e-3 = 0.05`). It is chosen on real
+    annotations, the IMM hands: within each finger distances vary by 2.5-3% (median; at most
+    4-6%), between a finger and the palm by 6-14% (median), so 5% keeps fingers whole and
+    apart from the palm. (The palm's own distances vary by 6%, up to 13%, as the crotches
+    move with the fingers: it needs the looser base-set route, as the thesis says of "the
+    main body".) For synthetic data of known noise use `rigid_threshold_for_noise`.
 
     **Arguments:**
     - `shapes`: `(E, N, d)` training shapes, `d` in {2, 3}, `E >= 3`, in pixels.
@@ -388,7 +329,10 @@ def annotator(
     - `min_angle_sd_deg`: the least spread of the relative angle of two sets, degrees.
     - `max_size_ratio_dev`: the largest s.d./mean of two sets' size ratio.
     - `merge_distance`: px; a pivot this close to a landmark in every example merges into it.
-    - `weights`: optional `(N,)` landmark weights for the alignment (default uniform).
+    - `prune_factor`: the pruning tolerance in units of the growing's, or `None` for the
+      thesis's algorithm without pruning.
+    - `weights`: optional `(N,)` landmark weights for the alignment, e.g.
+      `geometry.landmark_weights` (the thesis's weighted least squares); default uniform.
 
     **Returns:** an `AnnotatorResult`.
     """

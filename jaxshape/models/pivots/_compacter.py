@@ -55,7 +55,7 @@ def _mean_triangle_area(x, i, j, others):
     return 0.5 * np.linalg.norm(np.cross(u[:, None], v), axis=-1).mean(axis=0)
 
 
-def _candidate_variances(aligned, a, kinds, refs, dim):
+def _candidate_variances(aligned, a, kinds, refs, dim, n_pad):
     """`a`'s summed `q`-variance under each candidate polar mapping, all at once.
 
     Every candidate `k` becomes a small independent configuration `[a, c_k, a_k(, b_k)]` in one
@@ -64,9 +64,8 @@ def _candidate_variances(aligned, a, kinds, refs, dim):
     s.d., §3.2.2) and `forward` do the work for every candidate in one vectorised pass.
     """
     n_cand = len(kinds)
-    # pad to a power of two so the eager mapping code sees few distinct sizes (each new size
-    # compiles its primitives once); the padding repeats the first candidate
-    n_pad = 1 << max(n_cand - 1, 0).bit_length()
+    # padded to one size per training set, so the eager mapping code compiles its primitives
+    # once; the padding repeats the first candidate
     kinds = list(kinds) + [kinds[0]] * (n_pad - n_cand)
     refs = list(refs) + [refs[0]] * (n_pad - n_cand)
     m = len(refs[0]) + 1
@@ -175,6 +174,7 @@ def compacter(
     unassigned = [i for i in range(n) if i not in base_set]
     polar_kinds = (POLAR,) if dim == 2 else (CYLINDRICAL, SPHERICAL)
     threshold = distance_sd_threshold * size
+    n_pad = 1 << (len(polar_kinds) * n - 1).bit_length()
     progress = True
     while progress and unassigned:
         progress = False
@@ -189,7 +189,7 @@ def compacter(
                     b = int(b)
                     cand_kinds.append(k)
                     cand_refs.append((b, partner[b]) if dim == 2 else (b, partner[b], partner2[b]))
-            var_polar = _candidate_variances(aligned, a, cand_kinds, cand_refs, dim)
+            var_polar = _candidate_variances(aligned, a, cand_kinds, cand_refs, dim, n_pad)
             var_cartesian = aligned[:, a].var(axis=0, ddof=1).sum()
             best = int(np.argmin(var_polar))
             if var_polar[best] < var_cartesian:

@@ -11,16 +11,26 @@ from jaxtyping import Array, Float
 from ..._validation import ArrayIn, as_float_array, check_finite, check_points, check_positive_float
 
 
-@jax.jit
-def _distance_variance(shapes):
+def _distances(shapes):
+    """`(E, N, N)` inter-landmark distances and `(E,)` each example's size `S_e`, the mean
+    distance between distinct landmarks (eq 3.2, see `distance_variance_matrix`)."""
     n = shapes.shape[1]
     diff = shapes[:, :, None, :] - shapes[:, None, :, :]
     off = ~jnp.eye(n, dtype=bool)
     # a double `where` keeps the diagonal's zero distance (and its gradient) finite
     sq = jnp.where(off, jnp.sum(diff * diff, axis=-1), 1.0)
-    dist = jnp.where(off, jnp.sqrt(sq), 0.0)                       # (E, N, N)
-    size = jnp.sum(dist, axis=(1, 2)) / (n * (n - 1))               # S_e, eq 3.2 (see below)
+    dist = jnp.where(off, jnp.sqrt(sq), 0.0)
+    return dist, jnp.sum(dist, axis=(1, 2)) / (n * (n - 1))
+
+
+def distance_variance(dist, size):
+    """Eq 3.1 from the distances and sizes of `_distances`."""
     return jnp.var(dist / size[:, None, None], axis=0)
+
+
+@jax.jit
+def _distance_variance(shapes):
+    return distance_variance(*_distances(shapes))
 
 
 def distance_variance_matrix(shapes: ArrayIn) -> Float[Array, "N N"]:
@@ -59,7 +69,6 @@ def _grow(d, members, allowed, threshold):
     landmarks happen to be numbered first.
     """
     members = members.copy()
-    sets = np.arange(members.shape[0])
     pair = members[:, :, None] & members[:, None, :]
     inner = np.where(pair, d[None], 0.0).max(axis=(1, 2))
     reach = np.where(members[:, :, None], d[None], 0.0).max(axis=1)
@@ -140,38 +149,37 @@ def grow_rigid_sets(
     return tuple(tuple(int(i) for i in np.flatnonzero(row)) for row in members)
 
 
-def rigid_threshold_for_noise(
-    shapes: ArrayIn, sigma_n: float, *, factor: float = 2.0, floor: float = 1e-4
-) -> float:
+def rigid_threshold_for_noise(shapes: ArrayIn, sigma_n: float, *, factor: float = 2.0) -> float:
     """A set-inclusion threshold for `grow_rigid_sets` / `annotator` from a known landmark
-    noise level.
+    noise level, for training sets whose examples share one scale (synthetic data).
 
     Two landmarks of a rigid part, each displaced by isotropic Gaussian noise of s.d.
-    `σ_n` px per coordinate, keep a distance whose variance is `2 σ_n²` (the difference of
-    the two displacements along the line joining them), so their `D_ij` is about
-    `2 σ_n² / S̄²`, `S̄` the mean inter-landmark distance. The threshold is `factor` times
-    that, and at least `floor`: with no noise, dividing by the example size `S_e`
-    (eq 3.2) still gives a rigid pair a small variance, because articulation changes
-    `S_e` (about `(d_ij / S̄)² Var(S_e) / S̄²`, of order 1e-4 when moving parts change the
-    size by 1%). `factor = 1` is "deliberately quite stringent" (§3.3.2.1): a set's largest
-    `D` over many pairs exceeds the typical one, so sets come out smaller than the parts.
+    `σ_n` px per coordinate, keep a distance `d` whose variance is `2 σ_n²` (the difference
+    of the two displacements along the line joining them). Dividing by the example size
+    `S_e` (eq 3.2) adds `(d / S̄)² Var(S_e) / S̄²`, because moving parts change `S_e` even
+    when nothing changes scale. So a rigid pair up to twice the mean distance `S̄` long has
+    `D_ij ≲ 2 σ_n² / S̄² + 4 Var(S_e) / S̄²`. The threshold is `factor` times the first
+    term plus the second: with `factor = 2`, a set's largest `D` over its many pairs, about
+    twice the typical one, still passes, while the growing stays "deliberately quite
+    stringent" (§3.3.2.1). Where the examples differ in scale (zoom), `Var(S_e)` measures
+    that and not articulation; give `annotator` a threshold directly instead.
 
     **Arguments:**
     - `shapes`: `(E, N, d)` the training shapes, px.
     - `sigma_n`: the landmark noise s.d. per coordinate, px (`>= 0`).
-    - `factor`: multiple of the rigid-pair `D`.
-    - `floor`: the least threshold returned.
+    - `factor`: multiple of the rigid-pair noise term.
 
-    **Returns:** the threshold, a Python float.
+    **Returns:** the threshold, a Python float (positive whenever the shapes vary at all).
     """
     shapes = check_points(shapes, "shapes", rank=3)
     sigma_n = check_positive_float(sigma_n, "sigma_n", allow_zero=True)
     factor = check_positive_float(factor, "factor")
-    floor = check_positive_float(floor, "floor")
     x = np.asarray(shapes, np.float64)
     n = x.shape[1]
     if n < 2:
         raise ValueError(f"shapes: expected at least 2 landmarks, got shape {x.shape}")
     dist = np.linalg.norm(x[:, :, None] - x[:, None], axis=-1)
-    mean_distance = dist.sum() / (x.shape[0] * n * (n - 1))
-    return float(max(factor * 2.0 * sigma_n**2 / mean_distance**2, floor))
+    size = dist.sum(axis=(1, 2)) / (n * (n - 1))
+    mean_distance = size.mean()
+    threshold = factor * 2.0 * sigma_n**2 / mean_distance**2 + 4.0 * size.var() / mean_distance**2
+    return float(max(threshold, 1e-12))

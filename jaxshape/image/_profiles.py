@@ -1,0 +1,255 @@
+"""Bilinear image sampling and grey-level profiles along contour normals (Heap 1998, §2.2.3).
+
+One sampler serves profiles, edge evidence and the fitness function. It reads the image in a
+*packed* layout: every pixel stores its 2x2 neighbourhood `(I[y, x], I[y, x+1], I[y+1, x],
+I[y+1, x+1])` as one row of a `(rows * cols, 4)` array, so a bilinear sample is one gather of
+16 contiguous bytes instead of four scattered ones, and the image is padded by replicating
+its border so samples near (or beyond) the edge need no neighbour clamping. Sampling is
+"clamped at the border": a point outside the image takes the value of the nearest border
+point, exactly as if its coordinates had been clamped to `[0, W-1] x [0, H-1]`.
+
+A plain `(H, W)` image is packed on the fly; callers that sample one image many times (an
+ASM search, a CONDENSATION frame) pack it once with `pack_image` and pass the `PackedImage`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Float
+
+from .._validation import ArrayIn, as_float_array, check_finite, check_positive_float, is_tracer
+from .._validation import check_positive_int as _check_positive_int
+
+# Adding 2^23 to a non-negative float32 below 2^23 leaves its integer part in the mantissa
+# bits: a bit cast then turns an integral float into an int32 without the NaN and overflow
+# guards XLA emits for a float-to-int conversion (a measurable share of the sampling cost).
+_MAGIC = 8388608.0
+_MAGIC_BITS = 0x4B000000
+
+
+class PackedImage(eqx.Module):
+    """An image laid out for fast bilinear sampling (see the module docstring).
+
+    **Fields:**
+    - `quads`: `(rows * cols, 4)` float32, the 2x2 neighbourhood of every pixel of the image
+      padded by `margin` replicated pixels on each side (`rows = height + 2 margin`, `cols =
+      width + 2 margin`).
+    - `height`, `width`: the size of the image itself (static).
+    - `margin`: the padding (static). Sampling needs no per-sample clamping for points within
+      `margin - 1` pixels of the image; the fitness function relies on that.
+    """
+
+    quads: Float[Array, "M 4"]
+    height: int = eqx.field(static=True)
+    width: int = eqx.field(static=True)
+    margin: int = eqx.field(static=True)
+
+    @property
+    def rows(self) -> int:
+        return self.height + 2 * self.margin
+
+    @property
+    def cols(self) -> int:
+        return self.width + 2 * self.margin
+
+
+def check_image(image, name: str = "image"):
+    """An image argument: a `PackedImage` (returned as is) or a 2D array, returned as a finite
+    float array of shape `(H, W)` with `H, W >= 1`; anything else raises `ValueError` naming
+    the argument."""
+    if isinstance(image, PackedImage):
+        return image
+    x = as_float_array(image, name)
+    if x.ndim != 2:
+        raise ValueError(
+            f"{name}: expected a grey image of shape (H, W), got shape {tuple(x.shape)}"
+        )
+    if x.shape[0] < 1 or x.shape[1] < 1:
+        raise ValueError(f"{name}: expected a non-empty image, got shape {tuple(x.shape)}")
+    check_finite(x, name)
+    return x
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _pack(image: Float[Array, "H W"], margin: int) -> PackedImage:
+    height, width = image.shape
+    padded = jnp.pad(image.astype(jnp.float32), margin, mode="edge")
+    right = jnp.concatenate([padded[:, 1:], padded[:, -1:]], axis=1)
+    below = jnp.concatenate([padded[1:], padded[-1:]], axis=0)
+    below_right = jnp.concatenate([right[1:], right[-1:]], axis=0)
+    quads = jnp.stack([padded, right, below, below_right], axis=-1).reshape(-1, 4)
+    return PackedImage(quads, height, width, margin)
+
+
+def pack_image(image: ArrayIn, *, margin: int = 24) -> PackedImage:
+    """Lay an image out for fast bilinear sampling: one 16-byte gather per sample.
+
+    **Arguments:**
+    - `image`: `(H, W)` grey image (float, indexed `[row = y, col = x]`).
+    - `margin`: replicated-border padding in pixels (>= 1). The fitness function samples
+      without per-sample clamping when `margin >= 2 L + 2`, `L` the half-length of its
+      normals (10 px by default, so the default 24 suffices); with less it clamps each sample.
+
+    **Returns:** a `PackedImage` (a pytree: it can be passed into `jit`-compiled code).
+    """
+    image = check_image(image)
+    if isinstance(image, PackedImage):
+        return image
+    margin = _check_positive_int(margin, "margin")
+    return _pack(image, margin)
+
+
+def as_packed(image, margin: int = 1) -> PackedImage:
+    """`image` packed (with `margin`) unless it already is."""
+    if isinstance(image, PackedImage):
+        return image
+    return _pack(image, margin)
+
+
+def _gather_quads(quads: Array, index: Array) -> Array:
+    dims = lax.GatherDimensionNumbers(
+        offset_dims=(index.ndim,), collapsed_slice_dims=(0,), start_index_map=(0,)
+    )
+    # Indices are in range by construction; XLA still clamps them, so nothing can read
+    # outside the array even on a NaN coordinate.
+    return lax.gather(
+        quads, index[..., None], dims, slice_sizes=(1, 4),
+        mode=lax.GatherScatterMode.PROMISE_IN_BOUNDS,
+    )
+
+
+def sample_packed(packed: PackedImage, x: Array, y: Array, *, clamp: bool = True) -> Array:
+    """Bilinear samples of a packed image at pixel coordinates `(x, y)` (any equal shapes).
+
+    With `clamp=False` the caller guarantees `-margin + 1 <= x <= width + margin - 2` (and
+    the same for `y`): the border replication then gives the clamped value exactly.
+    """
+    m = packed.margin
+    if clamp:
+        x = jnp.clip(x, 0.0, packed.width - 1.0)
+        y = jnp.clip(y, 0.0, packed.height - 1.0)
+    x = x + m
+    y = y + m
+    x0 = jnp.floor(x)
+    y0 = jnp.floor(y)
+    fx = x - x0
+    fy = y - y0
+    if packed.rows * packed.cols < 2**23:
+        flat = lax.stop_gradient(y0 * packed.cols + x0 + _MAGIC)
+        index = lax.bitcast_convert_type(flat, jnp.int32) - _MAGIC_BITS
+    else:  # too large for the bit trick (and for exact float indices): integer arithmetic
+        index = lax.stop_gradient(y0).astype(jnp.int32) * packed.cols + lax.stop_gradient(
+            x0
+        ).astype(jnp.int32)
+    q = _gather_quads(packed.quads, index)
+    top = q[..., 0] + fx * (q[..., 1] - q[..., 0])
+    bottom = q[..., 2] + fx * (q[..., 3] - q[..., 2])
+    return top + fy * (bottom - top)
+
+
+def check_xy(xy, name: str, *, rank: int | None = None):
+    """Points `(..., 2)` (or exactly `rank` axes), finite, as a float array."""
+    xy = as_float_array(xy, name)
+    if xy.ndim < 1 or xy.shape[-1] != 2 or (rank is not None and xy.ndim != rank):
+        want = "(..., 2)" if rank is None else "(N, 2)" if rank == 2 else f"rank {rank}, (..., 2)"
+        raise ValueError(f"{name}: expected points of shape {want}, got shape {tuple(xy.shape)}")
+    check_finite(xy, name)
+    return xy
+
+
+def bilinear(image: ArrayIn, xy: ArrayIn) -> Float[Array, "*batch"]:
+    """Bilinear interpolation of an image at sub-pixel points, clamped at the border.
+
+    Pixel `(col, row)` has its value at integer coordinates `x = col`, `y = row`; a point
+    outside the image takes the value of the nearest border point. Pure JAX: jit-, vmap- and
+    grad-able in `xy` (the gradient is that of the piecewise-bilinear surface).
+
+    **Arguments:**
+    - `image`: `(H, W)` grey image or a `PackedImage`.
+    - `xy`: `(..., 2)` points, x then y, in pixels.
+
+    **Returns:** `(...)` float32 samples.
+    """
+    image = check_image(image)
+    xy = check_xy(xy, "xy")
+    return _bilinear(as_packed(image), xy.astype(jnp.float32))
+
+
+@jax.jit
+def _bilinear(packed, xy):
+    return sample_packed(packed, xy[..., 0], xy[..., 1])
+
+
+def profile_offsets(n_samples: int, spacing) -> Array:
+    """The signed distances `d_k = (k - (K-1)/2) * spacing`, `k = 0..K-1`, of a profile's
+    samples from its landmark along the normal (centred on the landmark)."""
+    return (jnp.arange(n_samples, dtype=jnp.float32) - (n_samples - 1) / 2) * spacing
+
+
+def check_profile_args(n_samples, spacing) -> tuple[int, float]:
+    n_samples = _check_positive_int(n_samples, "n_samples", minimum=2)
+    if is_tracer(spacing):
+        return n_samples, spacing
+    return n_samples, check_positive_float(spacing, "spacing")
+
+
+def half_length(n_samples: int, spacing: float) -> float:
+    """`L = (K - 1) / 2 * spacing`, how far a profile reaches either side of its landmark."""
+    return (n_samples - 1) / 2 * spacing
+
+
+def margin_for(n_samples: int, spacing: float) -> int:
+    """The packing margin that lets profiles of this length skip per-sample clamping."""
+    return int(math.ceil(2 * half_length(n_samples, spacing))) + 2
+
+
+@jax.jit
+def _sample_profiles(packed, points, normals, offsets):
+    x = points[..., 0, None] + offsets * normals[..., 0, None]
+    y = points[..., 1, None] + offsets * normals[..., 1, None]
+    return sample_packed(packed, x, y)
+
+
+def sample_profiles(
+    image: ArrayIn,
+    points: ArrayIn,
+    normals: ArrayIn,
+    n_samples: int = 21,
+    spacing: float = 1.0,
+) -> Float[Array, "N K"]:
+    """Grey-level profiles along the normals at a contour's landmarks (Heap 1998, §2.2.3,
+    Fig. 2.3; §6.3.1).
+
+    Sample `k` of landmark `i` is the bilinear value at `X_i + d_k n_i`,
+    `d_k = (k - (K-1)/2) * spacing`, so the profile is centred on the landmark and runs in
+    the direction of `n_i` (outwards for `jaxshape.geometry.contour_normals` of a
+    counter-clockwise contour). Clamped at the image border. jit- and vmap-able over
+    landmarks and over shapes (vmap `points` and `normals`).
+
+    **Arguments:**
+    - `image`: `(H, W)` grey image or a `PackedImage`.
+    - `points`: `(N, 2)` landmarks.
+    - `normals`: `(N, 2)` unit normals (a zero normal gives a constant profile).
+    - `n_samples`: `K >= 2` samples per profile (static).
+    - `spacing`: distance between samples in pixels (> 0).
+
+    **Returns:** `(N, K)` float32 profiles.
+    """
+    image = check_image(image)
+    points = check_xy(points, "points", rank=2)
+    normals = check_xy(normals, "normals", rank=2)
+    if normals.shape != points.shape:
+        raise ValueError(
+            f"normals: expected shape {tuple(points.shape)} like points, got {tuple(normals.shape)}"
+        )
+    n_samples, spacing = check_profile_args(n_samples, spacing)
+    offsets = profile_offsets(n_samples, spacing)
+    return _sample_profiles(
+        as_packed(image), points.astype(jnp.float32), normals.astype(jnp.float32), offsets
+    )

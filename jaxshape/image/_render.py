@@ -1,0 +1,154 @@
+"""Synthetic test images of a shape (with the landmarks as ground truth), and image pyramids.
+
+Drawing runs in OpenCV on NumPy arrays, so these functions are not jit-able (nor meant to
+be: they make data, once, outside the compiled trackers). Randomness (clutter, noise) comes
+from the `jax.random` key only: same key, same image.
+"""
+
+from __future__ import annotations
+
+import cv2
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._validation import ArrayIn, check_key, check_positive_float, check_positive_int
+from ._profiles import PackedImage, check_image, check_xy
+
+# Supersampling factor for anti-aliasing, and OpenCV's fixed-point fraction bits: vertices
+# are placed to 1/16 of a supersampled pixel, 1/128 of an output pixel.
+_SUPERSAMPLE = 8
+_SHIFT = 4
+
+
+def _to_fixed(points: np.ndarray) -> np.ndarray:
+    # Output pixel (col, row) is centred on integer (x, y) and covers +-1/2; supersampled
+    # pixel j is centred on (j + 1/2) / s - 1/2, so x maps to (x + 1/2) s - 1/2.
+    hi = (points + 0.5) * _SUPERSAMPLE - 0.5
+    return np.round(hi * (1 << _SHIFT)).astype(np.int32)
+
+
+def _fill(canvas: np.ndarray, polygons: list[np.ndarray], value: float, closed: bool,
+          thickness: int = 0) -> None:
+    pts = [_to_fixed(p).reshape(-1, 1, 2) for p in polygons]
+    if thickness <= 0:
+        cv2.fillPoly(canvas, pts, float(value), lineType=cv2.LINE_8, shift=_SHIFT)
+    else:
+        cv2.polylines(canvas, pts, closed, float(value), thickness=thickness * _SUPERSAMPLE,
+                      lineType=cv2.LINE_8, shift=_SHIFT)
+
+
+def _clutter(rng: np.random.Generator, canvas: np.ndarray, count: int, size) -> None:
+    height, width = size
+    for _ in range(count):
+        value = float(rng.uniform(0.0, 1.0))
+        if rng.uniform() < 0.5:  # a straight line, 1-3 px wide
+            ends = rng.uniform([0, 0], [width, height], size=(2, 2))
+            _fill(canvas, [ends], value, closed=False, thickness=int(rng.integers(1, 4)))
+        else:  # a blob: a filled ellipse
+            centre = rng.uniform([0, 0], [width, height])
+            axes = rng.uniform(3.0, 0.15 * max(width, height) + 3.0, size=2)
+            angle = rng.uniform(0.0, np.pi)
+            t = np.linspace(0.0, 2 * np.pi, 48, endpoint=False)
+            c, s = np.cos(angle), np.sin(angle)
+            local = np.stack([axes[0] * np.cos(t), axes[1] * np.sin(t)], axis=-1)
+            blob = centre + local @ np.array([[c, s], [-s, c]])
+            _fill(canvas, [blob], value, closed=True)
+
+
+def render_shape(
+    key,
+    shape: ArrayIn,
+    size: tuple[int, int] = (240, 320),
+    *,
+    closed: bool = True,
+    blur: float = 1.0,
+    noise: float = 0.0,
+    contrast: float = 1.0,
+    background: float = 0.1,
+    foreground: float = 0.9,
+    clutter: int = 0,
+) -> np.ndarray:
+    """A synthetic grey image of a shape: a filled polygon on a plain dark background.
+
+    The polygon through the landmarks (pixel coordinates, x right, y down; pixel `(col, row)`
+    centred on integer `(x, y)`) is filled with intensity
+    `background + contrast * (foreground - background)` over `background`, anti-aliased by
+    8x8 supersampling (so its boundary passes through the landmarks to ~1/16 px). Behind it,
+    `clutter` random straight lines (1-3 px wide) and filled ellipses of random grey levels;
+    then a Gaussian blur of standard deviation `blur` px (0: none), additive Gaussian noise of
+    standard deviation `noise`, and clipping to `[0, 1]`. An open contour (`closed=False`) is
+    drawn as a 2 px wide polyline instead. Runs in OpenCV on NumPy (not jit-able).
+
+    **Arguments:**
+    - `key`: a `jax.random` key (clutter and noise).
+    - `shape`: `(N, 2)` landmarks, `N >= 2` (`>= 3` for a closed shape).
+    - `size`: `(height, width)` of the image.
+    - `closed`, `blur`, `noise`, `contrast`, `background`, `foreground`, `clutter`: as above.
+
+    **Returns:** `(height, width)` float32 NumPy image in `[0, 1]`, indexed `[row, col]`.
+    """
+    key = check_key(key)
+    shape = np.asarray(check_xy(shape, "shape", rank=2), dtype=np.float64)
+    if shape.shape[0] < (3 if closed else 2):
+        raise ValueError(
+            f"shape: expected at least {3 if closed else 2} landmarks, got {shape.shape[0]}"
+        )
+    if len(size) != 2:
+        raise ValueError(f"size: expected (height, width), got {size!r}")
+    height = check_positive_int(size[0], "size[0] (height)")
+    width = check_positive_int(size[1], "size[1] (width)")
+    blur = check_positive_float(blur, "blur", allow_zero=True)
+    noise = check_positive_float(noise, "noise", allow_zero=True)
+    contrast = check_positive_float(contrast, "contrast", allow_zero=True)
+    clutter = check_positive_int(clutter, "clutter", minimum=0)
+    for name, v in (("background", background), ("foreground", foreground)):
+        if not (np.isfinite(float(v)) and 0.0 <= float(v) <= 1.0):
+            raise ValueError(f"{name}: expected an intensity in [0, 1], got {v!r}")
+
+    seed = np.asarray(jax.random.bits(key, (4,), dtype=jnp.uint32))
+    rng = np.random.default_rng([int(s) for s in seed])
+    canvas = np.full((height * _SUPERSAMPLE, width * _SUPERSAMPLE), float(background), np.float32)
+    _clutter(rng, canvas, clutter, (height, width))
+    value = float(background) + contrast * (float(foreground) - float(background))
+    _fill(canvas, [shape], value, closed, thickness=0 if closed else 2)
+    image = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
+    if blur > 0:
+        image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur, sigmaY=blur,
+                                 borderType=cv2.BORDER_REPLICATE)
+    if noise > 0:
+        image = image + rng.normal(0.0, noise, image.shape).astype(np.float32)
+    return np.clip(image, 0.0, 1.0).astype(np.float32)
+
+
+def pyramid(image: ArrayIn, levels: int) -> tuple[np.ndarray, ...]:
+    """A Gaussian image pyramid for multi-resolution search (Heap 1998, §2.2.3; Cootes et al.).
+
+    Level 0 is the image itself; each next level is the previous one smoothed by OpenCV's
+    5x5 Gaussian and subsampled by 2 (`cv2.pyrDown`: size `((H+1)//2, (W+1)//2)`, output pixel
+    `i` centred on input pixel `2i`), so a point `(x, y)` of level 0 is at `(x, y) / 2**l` in
+    level `l`. A 1-pixel side stays 1. Runs in OpenCV on NumPy (not jit-able).
+
+    **Arguments:**
+    - `image`: `(H, W)` grey image.
+    - `levels`: how many images to return (>= 1).
+
+    **Returns:** a tuple of `levels` float32 NumPy images, finest first.
+    """
+    image = check_image(image)
+    if isinstance(image, PackedImage):
+        raise ValueError("image: expected a plain (H, W) image, not a PackedImage")
+    levels = check_positive_int(levels, "levels")
+    out = [np.asarray(image, dtype=np.float32)]
+    for _ in range(levels - 1):
+        prev = out[-1]
+        h, w = prev.shape
+        if h == 1 and w == 1:
+            out.append(prev.copy())
+            continue
+        # pyrDown cannot shrink a side of 1; replicate such a side to 2 first.
+        src = np.repeat(prev, 2, axis=0) if h == 1 else prev
+        src = np.repeat(src, 2, axis=1) if w == 1 else src
+        nxt = cv2.pyrDown(src, borderType=cv2.BORDER_REPLICATE)
+        out.append(np.ascontiguousarray(nxt, dtype=np.float32))
+    return tuple(out)

@@ -70,3 +70,17 @@ def test_chapter4_benchmark_quick(tmp_path, script):
             for s in scores.values():
                 assert 0.0 <= s["inside"] <= 1.0 and s["thickness"] >= 0.0
         assert "beyond_ends_p99" in result["scores"]["U-15"]["training points"]
+
+
+def test_select_k_quick(tmp_path):
+    j = tmp_path / "out.json"
+    out = subprocess.run([sys.executable, os.path.join("benchmarks", "select_k.py"), "--quick",
+                          "--json", str(j)], capture_output=True, text=True, cwd=ROOT,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(j.read_text())
+    assert all_finite(result) and result["outcome"].startswith("outcome:")
+    ks = result["params"]["ks"]
+    scores = result["holdout_scores"]
+    assert result["results"]["held-out accuracy"]["k"] == ks[int(np.argmin(scores))]
+    assert result["results"]["mixture BIC"]["k"] in ks

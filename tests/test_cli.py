@@ -1,13 +1,13 @@
 """The `jaxshape` command, the demo, and the benchmark scripts' --quick runs."""
 
 import json
-import math
 import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from _helpers import all_finite
 
 from jaxshape import cli, io, models
 
@@ -34,16 +34,6 @@ def test_no_command_and_bad_arguments_exit_non_zero(capsys):
     assert exc.value.code != 0
     assert cli.main(["demo", "--seed", "-3", "--out", "unused"]) == 1
     assert "seed: expected a non-negative integer" in capsys.readouterr().err
-
-
-def all_finite(obj):
-    if isinstance(obj, dict):
-        return all(all_finite(v) for v in obj.values())
-    if isinstance(obj, list):
-        return all(all_finite(v) for v in obj)
-    if isinstance(obj, float):
-        return math.isfinite(obj)
-    return True
 
 
 def test_demo_quick_writes_every_file(tmp_path):

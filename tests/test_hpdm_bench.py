@@ -2,25 +2,15 @@
 table ending in an outcome line, writes finite JSON holding that outcome, and a PNG."""
 
 import json
-import math
 import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from _helpers import all_finite
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def all_finite(obj):
-    if isinstance(obj, dict):
-        return all(all_finite(v) for v in obj.values())
-    if isinstance(obj, list):
-        return all(all_finite(v) for v in obj)
-    if isinstance(obj, float):
-        return math.isfinite(obj)
-    return True
 
 
 def run_quick(script, tmp_path):

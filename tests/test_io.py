@@ -540,9 +540,7 @@ def test_register_model_type():
 
 
 def test_model_file_with_builtin_models(getkey, tmp_path):
-    pdm_cls = getattr(jaxshape.models, "PDM", None)
-    if pdm_cls is None or not hasattr(pdm_cls, "fit"):
-        pytest.skip("jaxshape.models.PDM.fit does not exist yet")
+    pdm_cls = jaxshape.models.PDM
     base = jax.random.normal(getkey(), (12, 2))
     shapes = base + 0.05 * jax.random.normal(getkey(), (30, 12, 2))
     pdm = pdm_cls.fit(shapes)

@@ -2,10 +2,11 @@
 and a PNG, and print their outcome line."""
 
 import json
-import math
 import os
 import subprocess
 import sys
+
+from _helpers import all_finite
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -13,16 +14,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def run(args):
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=ROOT,
                           timeout=600)
-
-
-def all_finite(obj):
-    if isinstance(obj, dict):
-        return all(all_finite(v) for v in obj.values())
-    if isinstance(obj, list):
-        return all(all_finite(v) for v in obj)
-    if isinstance(obj, float):
-        return math.isfinite(obj)
-    return True
 
 
 def check_quick_run(tmp_path, script):

@@ -6,26 +6,31 @@ set of `E` examples with the arm at angles of s.d. `σ_a` and Gaussian landmark 
 `σ_n`; the annotator runs on it and the error is the mean distance, over the examples, of the
 pivot it found from the true one. Sweeps as in the thesis:
 
-- (a) `σ_a` in {2, 4, 8, 16, 32} degrees x `σ_n` in {0.5, 1, 2, 3, 5} px at `P = 32`, `E = 20`;
+- (a) `σ_a` in {6, 8, 12, 16, 24, 32} degrees x `σ_n` in {0.5, 1, 2, 3, 5} px at `P = 32`,
+  `E = 20` (the thesis's values are lost with its figure; below 5 degrees its own
+  acceptance test, a relative-angle s.d. of at least 5 degrees, rejects the pivot by design);
 - (b) `E` in {5, ..., 50} at `P = 32` and `P` in {8, 16, 32, 64} at `E = 20`, with
   `σ_n = 3` px, `σ_a = 8` degrees.
 
 Trials are generated vmapped over keys and the annotator runs batched over them
 (`annotator_batch`). Its set-inclusion threshold is set from the known noise
-(`rigid_threshold_for_noise`, twice a rigid pair's expected `D`): the thesis's threshold is
-fixed per data set, and no one value both forms sets at 5 px of noise and separates the
-parts at 0.5 px. The least relative-angle spread of a pivot is lowered from the thesis's 5
-degrees to 1 (`--min-angle-sd`): at `σ_a <= 4` degrees the arm's own angle s.d. is below 5,
-and the thesis's test would reject every pivot there by construction. The other thresholds
-are the thesis's (5 px, 0.1). Where the
-annotator accepts no pivot the trial counts as a failure; errors are over the other trials,
-mean with 95% confidence limits (1.96 standard errors). The pivot reported is the one the
-most landmarks are polar about (the thesis's "single pivot"). For comparison, `given sets`
-is the pivot of eqs 3.4-3.9 between the true body and arm, which isolates the pivot
-solve from set finding.
+(`rigid_threshold_for_noise`, 1.5 times a rigid pair's expected `D`): the thesis's threshold
+is fixed per data set, and no one value both forms sets at 5 px of noise and separates the
+parts at 0.5 px. The static base set is off (`--static-threshold 0`): it exists for a main
+body that needs a looser threshold than its parts (the palm, §3.3.2.1), whereas this body
+and arm are equally rigid, and at small angles the arm's landmarks near the pivot move by
+less than 1.5% of the model size, join the base set and make a mixed root. The other
+thresholds are the thesis's (5 px, 5 degrees, 0.1).
+
+Where the annotator accepts no pivot the trial counts as a failure; errors are over the
+other trials: mean with 95% confidence limits (1.96 standard errors), and the median, since
+a wrong pivot (between two pieces of the body, or with a set mixing body and arm) counts
+with its full error. The pivot reported is the one the most landmarks are polar about (the
+thesis's "single pivot"). For comparison, `given sets` is the pivot of eqs 3.4-3.9 between
+the true body and arm, which isolates the pivot solve from set finding.
 
 Usage: python benchmarks/fig3_11.py [--quick] [--json PATH] [--plot PATH] [--trials N]
-       [--min-angle-sd DEG] [--control-sigma-a DEG]
+       [--min-angle-sd DEG] [--static-threshold FRACTION] [--control-sigma-a DEG]
 """
 
 from __future__ import annotations
@@ -81,7 +86,7 @@ def summary(values) -> dict:
     return out
 
 
-def run_setting(key, sigma_a, sigma_n, e, p, n_trials, chunk, min_angle) -> dict:
+def run_setting(key, sigma_a, sigma_n, e, p, n_trials, chunk, options) -> dict:
     errors, given = [], []
     t0 = time.perf_counter()
     masks = jnp.asarray(np.stack([np.arange(p) < p // 2, np.arange(p) >= p // 2]))
@@ -89,8 +94,7 @@ def run_setting(key, sigma_a, sigma_n, e, p, n_trials, chunk, min_angle) -> dict
         shapes = trials(jax.random.fold_in(key, c), sigma_a, sigma_n, e, p, chunk)
         # the threshold a user who knows the noise would set, pooled over the trials
         threshold = pivots.rigid_threshold_for_noise(shapes.reshape(-1, p, 2), sigma_n)
-        results = pivots.annotator_batch(shapes, rigid_threshold=threshold,
-                                         min_angle_sd_deg=min_angle)
+        results = pivots.annotator_batch(shapes, rigid_threshold=threshold, **options)
         errors += [main_pivot_error(r) for r in results]
         given += np.asarray(given_sets_error(shapes, masks)).tolist()
     errors, given = errors[:n_trials], given[:n_trials]
@@ -102,10 +106,11 @@ def run_setting(key, sigma_a, sigma_n, e, p, n_trials, chunk, min_angle) -> dict
     return out
 
 
-def fmt(s: dict) -> str:
+def fmt(s: dict, median: bool = False) -> str:
     if "mean" not in s:
         return "-"
-    return f"{s['mean']:.2f}±{s['ci95']:.2f}"
+    text = f"{s['mean']:.2f}±{s['ci95']:.2f}"
+    return f"{text} ({s['median']:.2f})" if median else text
 
 
 def falls(values, strict=True) -> bool:
@@ -117,47 +122,50 @@ def falls(values, strict=True) -> bool:
     return all(b < a for a, b in zip(v, v[1:])) if strict else v[-1] < v[0]
 
 
-def mean_of(setting, which="annotator"):
-    return setting[which].get("mean")
+def mean_of(setting, which="annotator", stat="mean"):
+    return setting[which].get(stat)
 
 
 def main():
     p = _common.parser(__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=None, help="trials per setting")
-    p.add_argument("--min-angle-sd", type=float, default=1.0,
+    p.add_argument("--min-angle-sd", type=float, default=5.0,
                    help="least relative-angle s.d. of an accepted pivot, degrees (thesis: 5)")
+    p.add_argument("--static-threshold", type=float, default=0.0,
+                   help="static base-set threshold, fraction of the model size (thesis: 0.015)")
     p.add_argument("--control-sigma-a", type=float, default=8.0,
                    help="σa of sweep (b), degrees (thesis: 8)")
     args = p.parse_args()
     if args.quick:
-        sigma_as, sigma_ns = [4.0, 16.0], [1.0, 3.0]
+        sigma_as, sigma_ns = [8.0, 16.0], [1.0, 3.0]
         es, ps = [20, 40], [32, 64]
         n_trials = args.trials or 24
     else:
-        sigma_as, sigma_ns = [2.0, 4.0, 8.0, 16.0, 32.0], [0.5, 1.0, 2.0, 3.0, 5.0]
+        sigma_as, sigma_ns = [6.0, 8.0, 12.0, 16.0, 24.0, 32.0], [0.5, 1.0, 2.0, 3.0, 5.0]
         es, ps = [5, 10, 15, 20, 25, 30, 40, 50], [8, 16, 32, 64]
         n_trials = args.trials or 300
     chunk = min(n_trials, 100)
     key = jax.random.key(args.seed)
+    options = {"min_angle_sd_deg": args.min_angle_sd, "static_threshold": args.static_threshold}
 
     grid = {}
     for i, sa in enumerate(sigma_as):
         for j, sn in enumerate(sigma_ns):
             grid[(sa, sn)] = run_setting(jax.random.fold_in(key, 100 * i + j), sa, sn, 20, 32,
-                                         n_trials, chunk, args.min_angle_sd)
+                                         n_trials, chunk, options)
     control = (args.control_sigma_a, 3.0)
     by_e, by_p = {}, {}
     for e in es:
         by_e[e] = run_setting(jax.random.fold_in(key, 10_000 + e), *control, e, 32, n_trials,
-                              chunk, args.min_angle_sd)
+                              chunk, options)
     for pp in ps:
         by_p[pp] = (by_e[20] if pp == 32 and 20 in by_e else
                     run_setting(jax.random.fold_in(key, 20_000 + pp), *control, 20, pp,
-                                n_trials, chunk, args.min_angle_sd))
+                                n_trials, chunk, options))
 
-    print(f"(a) mean pivot error in px ± 95% limits, annotator [failure rate]; P = 32, E = 20; "
-          f"{n_trials} trials per setting")
-    rows = [[f"{sa:g}"] + [f"{fmt(grid[(sa, sn)]['annotator'])} "
+    print(f"(a) annotator: mean pivot error in px ± 95% limits (median) [failure rate]; "
+          f"P = 32, E = 20; {n_trials} trials per setting")
+    rows = [[f"{sa:g}"] + [f"{fmt(grid[(sa, sn)]['annotator'], median=True)} "
                            f"[{grid[(sa, sn)]['annotator']['failure_rate']:.0%}]"
                            for sn in sigma_ns] for sa in sigma_as]
     print(_common.table(rows, ["σa (deg) \\ σn (px)"] + [f"{sn:g}" for sn in sigma_ns]))
@@ -166,40 +174,47 @@ def main():
     print("(a') the same with the true body and arm as the rigid sets")
     print(_common.table(rows, ["σa (deg) \\ σn (px)"] + [f"{sn:g}" for sn in sigma_ns]))
     print(f"(b) σn = {control[1]:g} px, σa = {control[0]:g} deg")
-    rows = [[f"E = {e}", "32", fmt(s["annotator"]), f"{s['annotator']['failure_rate']:.0%}",
-             fmt(s["given_sets"])] for e, s in by_e.items()]
-    rows += [["E = 20", f"{pp}", fmt(s["annotator"]), f"{s['annotator']['failure_rate']:.0%}",
-              fmt(s["given_sets"])] for pp, s in by_p.items()]
-    print(_common.table(rows, ["setting", "P", "annotator", "failures", "given sets"]))
+    rows = [[f"{e}", "32", fmt(s["annotator"], median=True),
+             f"{s['annotator']['failure_rate']:.0%}", fmt(s["given_sets"])]
+            for e, s in by_e.items()]
+    rows += [["20", f"{pp}", fmt(s["annotator"], median=True),
+              f"{s['annotator']['failure_rate']:.0%}", fmt(s["given_sets"])]
+             for pp, s in by_p.items()]
+    print(_common.table(rows, ["E", "P", "annotator (median)", "failures", "given sets"]))
 
-    def trends(which):
-        angle = all(falls([mean_of(grid[(sa, sn)], which) for sa in sigma_as], strict=False)
+    def trends(which, stat="mean"):
+        def at(setting):
+            return mean_of(setting, which, stat)
+
+        angle = all(falls([at(grid[(sa, sn)]) for sa in sigma_as], strict=False)
                     for sn in sigma_ns)
-        noise = all(falls([mean_of(grid[(sa, sn)], which) for sn in sigma_ns][::-1],
-                          strict=False) for sa in sigma_as)
-        e_means = [mean_of(by_e[e], which) for e in es]
+        noise = all(falls([at(grid[(sa, sn)]) for sn in sigma_ns][::-1], strict=False)
+                    for sa in sigma_as)
+        e_means = [at(by_e[e]) for e in es]
         e_falls = falls(e_means, strict=False)
-        late = [mean_of(by_e[e], which) for e in es if e >= 25]
+        late = [at(by_e[e]) for e in es if e >= 25]
         early = e_means[0]
         e_levels = (e_falls and len(late) >= 2 and None not in late and early is not None
                     and (late[0] - late[-1]) < 0.25 * (early - late[-1]))
-        p_falls = falls([mean_of(by_p[pp], which) for pp in ps], strict=True)
-        return {"error_falls_as_sigma_a_rises": angle, "error_rises_with_sigma_n": noise,
-                "error_falls_with_E": e_falls, "little_gain_above_E_25": bool(e_levels),
-                "error_falls_steadily_with_P": p_falls}
+        p_falls = falls([at(by_p[pp]) for pp in ps], strict=True)
+        return {"falls_as_sigma_a_rises": angle, "rises_with_sigma_n": noise,
+                "falls_with_E": e_falls, "little_gain_above_E_25": bool(e_levels),
+                "falls_steadily_with_P": p_falls}
 
-    found, given = trends("annotator"), trends("given_sets")
+    found, typical, given = (trends("annotator"), trends("annotator", "median"),
+                             trends("given_sets"))
 
     def words(t):
-        return ", ".join(f"{k.replace('_', ' ')}: {'yes' if v else 'no'}" for k, v in t.items())
+        return ", ".join(f"{k.replace('_', ' ')} {'yes' if v else 'no'}" for k, v in t.items())
 
     held = all(found.values())
-    outcome = (f"outcome: annotator: {words(found)}; with the true sets: {words(given)}; the "
-               f"thesis's trends {'held' if held else 'did not all hold'} for the annotator "
-               f"(failures, no pivot accepted: "
-               f"{np.mean([s['annotator']['failure_rate'] for s in grid.values()]):.0%} over (a), "
-               f"{np.mean([s['annotator']['failure_rate'] for s in by_e.values()]):.0%} over "
-               f"the E sweep)")
+    fail_a = np.mean([s["annotator"]["failure_rate"] for s in grid.values()])
+    fail_e = np.mean([s["annotator"]["failure_rate"] for s in by_e.values()])
+    outcome = (f"outcome: annotator mean error: {words(found)}; its median: {words(typical)}; "
+               f"with the true sets: {words(given)}; the thesis's trends "
+               f"{'held' if held else 'did not all hold'} for the annotator's mean error "
+               f"(no pivot accepted in {fail_a:.0%} of the trials of (a), {fail_e:.0%} of the "
+               f"E sweep)")
     print(outcome)
 
     if args.plot:
@@ -210,10 +225,12 @@ def main():
                    "sigma_a_deg": sigma_as, "sigma_n_px": sigma_ns, "E": es, "P": ps,
                    "control_sigma_a_deg": control[0], "control_sigma_n_px": control[1],
                    "min_angle_sd_deg": args.min_angle_sd,
+                   "static_threshold": args.static_threshold,
                    "rigid_threshold": "rigid_threshold_for_noise(shapes, sigma_n), factor 2"},
         "sweep_a": [grid[k] for k in grid], "sweep_E": list(by_e.values()),
         "sweep_P": list(by_p.values()),
-        "trends_annotator": found, "trends_given_sets": given,
+        "trends_annotator": found, "trends_annotator_median": typical,
+        "trends_given_sets": given,
         "outcome": outcome, "outcome_held": held,
         "thesis": "error falls as σa rises and σn falls; falls with E but little above E≈25; "
                   "falls steadily with P",
@@ -236,14 +253,14 @@ def plot(grid, by_e, by_p, sigma_as, sigma_ns, path):
     ax_a.set_title("(a) P = 32, E = 20", fontsize=9)
     ax_a.set_yscale("log")
     ax_a.legend(fontsize=7)
-    for name, sweep in (("training examples E (P = 32)", by_e),
-                        ("landmarks P (E = 20)", by_p)):
+    for (name, sweep), colour in zip((("training examples E (P = 32)", by_e),
+                                      ("landmarks P (E = 20)", by_p)), ("tab:blue", "tab:green")):
         keys = [k for k, v in sweep.items() if "mean" in v["annotator"]]
         ax_b.errorbar(keys, [sweep[k]["annotator"]["mean"] for k in keys],
                       yerr=[sweep[k]["annotator"]["ci95"] for k in keys], marker="o", ms=3,
-                      capsize=2, label=name)
+                      capsize=2, color=colour, label=name)
         ax_b.plot(list(sweep), [sweep[k]["given_sets"].get("mean", np.nan) for k in sweep],
-                  ls=":", marker=".", label=f"{name}, true sets")
+                  ls=":", marker=".", color=colour, label=f"{name}, true sets")
     ax_b.set_xlabel("E or P")
     ax_b.set_ylabel("mean pivot error (px)")
     ax_b.set_title("(b) σn = 3 px, σa = 8°", fontsize=9)

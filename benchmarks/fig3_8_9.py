@@ -117,18 +117,21 @@ def outcome_of(comp, ann) -> tuple[str, dict]:
     fingers_pivoted = {p["finger"] for p in ann["pivots"] if p.get("near_finger_base")}
     expected = len(fingers_pivoted) >= 4
     chain = any(p["parented_by_pivot"] and p["finger"] == "thumb" for p in ann["pivots"])
+    single = all(per.get(f, 0) == 1 for f in ("index", "middle", "ring", "little"))
     flags = {"compacter_base_set_is_palm": palm_base, "annotator_set_per_finger": one_each,
+             "annotator_exactly_one_set_per_finger": single,
              "annotator_two_thumb_sets": thumb_two, "annotator_pivots_where_expected": expected,
              "annotator_thumb_pivot_parented_by_pivot": chain}
     yes = sum(flags.values())
     text = (f"outcome: compacter base set {comp['base_set_size']} landmarks, "
             f"{comp['base_set_palm_share']:.0%} palm ('= palm': {'held' if palm_base else 'not'}); "
-            f"annotator sets per finger {per} (one per finger: "
-            f"{'held' if one_each else 'not'}; two for the thumb: "
+            f"annotator sets per finger {per} (a set for every finger: "
+            f"{'held' if one_each else 'not'}, exactly one: {'held' if single else 'not'}; "
+            f"two for the thumb: "
             f"{'held' if thumb_two else 'not'}); pivots near the base of "
             f"{sorted(fingers_pivoted)} ('where expected': {'held' if expected else 'not'}); "
-            f"thumb pivot parented by a pivot: {'held' if chain else 'not'} -- {yes} of 5 "
-            f"thesis findings held on the IMM hands")
+            f"thumb pivot parented by a pivot: {'held' if chain else 'not'} -- {yes} of "
+            f"{len(flags)} thesis findings held on the IMM hands")
     return text, flags
 
 

@@ -11,13 +11,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jaxtyping import install_import_hook
 
 from jaxshape import data, geometry, models
-
-# models/__init__ may not import the subpackage yet: type-check it as conftest checks the rest
-with install_import_hook("jaxshape.models.pivots", "_typechecker.check"):
-    from jaxshape.models import pivots
+from jaxshape.models import pivots
 
 TRUE_PIVOT = np.array([50.0, 0.0])
 
@@ -182,35 +178,35 @@ def test_annotator_finds_the_pivoting_arm_pivot(sigma_n, tolerance):
         hpdm = models.HybridPDM.fit(r.shapes, r.mapping, 1.0)
         x = geometry.procrustes(r.shapes, np.asarray(hpdm.mapping.kind) == 0).aligned
         back = jax.vmap(lambda s: hpdm.from_params(hpdm.to_params(s)))(x)
-        np.testing.assert_allclose(back, x, atol=5e-2)
+        np.testing.assert_allclose(back, x, atol=1e-3)
 
 
 def chain_shapes(seed, e=40, noise=0.3):
-    """A 12-landmark body and a two-link finger of 10 + 10 landmarks (the pivoting-arm test's
+    """A 16-landmark body and a two-link finger of 8 + 8 landmarks (the pivoting-arm test's
     size, to share its compiles): link 2 pivots on the end of link 1, which pivots on the
     body at (36, 0), like the thumb of Fig 3.9."""
     rng = np.random.default_rng(seed)
-    body = np.array([[x, y] for x in (-30, -18, -6, 6, 18, 30) for y in (-25, 25)], float)
-    link = np.array([[x, y] for x in (8, 18, 28, 38, 48) for y in (-6, 6)], float)
+    body = np.array([[x, y] for x in (-30, -10, 10, 30) for y in (-25, -8, 8, 25)], float)
+    link = np.array([[x, y] for x in (8, 20, 32, 44) for y in (-6, 6)], float)
     a1, a2 = np.deg2rad(25) * rng.standard_normal((2, e))
     out = []
     for t1, t2 in zip(a1, a2):
         r1 = np.array([[np.cos(t1), -np.sin(t1)], [np.sin(t1), np.cos(t1)]])
         r2 = np.array([[np.cos(t1 + t2), -np.sin(t1 + t2)], [np.sin(t1 + t2), np.cos(t1 + t2)]])
         p1 = np.array([36.0, 0.0])
-        p2 = p1 + r1 @ [56.0, 0.0]
+        p2 = p1 + r1 @ [52.0, 0.0]
         out.append(np.concatenate([body, link @ r1.T + p1, link @ r2.T + p2]))
     out = np.asarray(out)
     return (out + noise * rng.standard_normal(out.shape)).astype(np.float32)
 
 
 def link_set(result, lo, hi):
-    """The rigid set holding most of landmarks `lo..hi-1`; it must hold at least 8 of them
+    """The rigid set holding most of landmarks `lo..hi-1`; it must hold at least 6 of them
     and nothing else but the next link's first two (at the joint)."""
     g = max(range(len(result.rigid_sets)),
             key=lambda g: sum(lo <= i < hi for i in result.rigid_sets[g]))
     members = result.rigid_sets[g]
-    assert sum(lo <= i < hi for i in members) >= 8
+    assert sum(lo <= i < hi for i in members) >= 6
     assert sum(not lo <= i < hi + 2 for i in members) == 0
     return g
 
@@ -220,9 +216,9 @@ def test_annotator_chains_pivots_like_the_thumb():
     threshold = pivots.rigid_threshold_for_noise(shapes[0], 0.3)
     for r in pivots.annotator_batch(shapes, rigid_threshold=threshold):
         root = r.rigid_sets[r.root]
-        assert len(root) >= 8 and max(root) < 12                   # the body is the root
+        assert len(root) >= 10 and max(root) < 16                  # the body is the root
 
-        link1, link2 = link_set(r, 12, 22), link_set(r, 22, 32)
+        link1, link2 = link_set(r, 16, 24), link_set(r, 24, 32)
         assert r.parents[link1] == r.root and r.parents[link2] == link1
         p1, p2 = r.pivot_landmark[link1], r.pivot_landmark[link2]
         m = r.mapping
@@ -272,7 +268,7 @@ def test_annotator_3d_finds_the_hinge_line_and_round_trips():
     hpdm = models.HybridPDM.fit(r.shapes, m, 1.0)
     x = geometry.procrustes(r.shapes, np.asarray(hpdm.mapping.kind) == 0).aligned
     back = jax.vmap(lambda s: hpdm.from_params(hpdm.to_params(s)))(x)
-    np.testing.assert_allclose(back, x, atol=5e-2)
+    np.testing.assert_allclose(back, x, atol=1e-3)
 
 
 def test_compacter_3d_uses_cylindrical_or_spherical_and_is_compact():

@@ -245,17 +245,18 @@ def annotator_batch(
         all_sets.append(grow_rigid_sets(d_matrix[k], opts["rigid_threshold"], base))
     if prune_factor is not None and any(all_sets):
         masks = _masks(all_sets, n)
-        # the base set (grown in stage 3) was admitted by its stillness, not by eq 3.3, and
-        # the thesis means it to be looser than the other sets: it is not pruned
+        # the tolerance of the growing, √threshold of the mean distance, now on positions;
+        # the base set was admitted by its stillness, not by eq 3.3, and the thesis means it
+        # to be looser than the other sets ("a larger threshold is generally required for
+        # the main body"), so it is left as it is
         base_masks = np.zeros((t, n), bool)
         for k, base in enumerate(bases):
             base_masks[k, list(base)] = True
-        exempt = jnp.asarray(np.all(masks | ~base_masks[:, None], axis=-1)
-                             & base_masks.any(axis=-1)[:, None])
-        # the tolerance of the growing, √threshold of the mean distance, on positions
-        bound = jnp.asarray(prune_factor * np.sqrt(opts["rigid_threshold"]) * mean_distance,
-                            shapes.dtype)
-        masks = prune_sets(shapes, masks, bound, exempt)
+        is_base = (np.all(masks | ~base_masks[:, None], axis=-1)
+                   & base_masks.any(axis=-1)[:, None])                        # (T, G)
+        grown = prune_factor * np.sqrt(opts["rigid_threshold"]) * mean_distance
+        bound = np.where(is_base, np.inf, grown[:, None])
+        masks = prune_sets(shapes, masks, jnp.asarray(bound, shapes.dtype))
         all_sets = [_sets_of(masks[k], len(all_sets[k])) for k in range(t)]
     stats = _pairs(shapes, jnp.asarray(_masks(all_sets, n)), RCOND[dim])
     stats = [np.asarray(s) for s in stats]
@@ -285,11 +286,12 @@ def annotator(
        `distance_variance_matrix`) sets grow from the other landmarks by eq 3.3 with
        `rigid_threshold`, then again with the base set reintroduced (as a set of its own, and
        as landmarks other sets may take); sets of two landmarks or fewer are dropped and
-       duplicates removed (`grow_rigid_sets`). Then, our addition, each set except the base
-       set is pruned of members that keep their distances but not their place (`_prune`:
-       e.g. a body landmark in line with an arm), one at a time while a member's deleted
-       residual exceeds `prune_factor` times the growing's tolerance,
-       `√rigid_threshold · S̄` px (`S̄` the mean inter-landmark distance); `None` skips it.
+       duplicates removed (`grow_rigid_sets`). Then, our addition, each set is pruned of
+       members that keep their distances but not their place (`_prune`: e.g. a body
+       landmark in line with an arm), one at a time while a member's deleted residual
+       exceeds `prune_factor` times the growing's tolerance, `√rigid_threshold · S̄` px
+       (`S̄` the mean inter-landmark distance); the base set, admitted by its stillness and
+       meant to be looser than the others, is left whole; `prune_factor=None` skips this.
     2. **Pivots** (§3.3.2.2). Each set gets a local frame per example, the inverse of the
        least-squares similarity aligning it onto its mean (eq 3.4); for every pair of sets
        the local points `(u_a, u_b)` minimising eq 3.5 are found at once, a batched linear

@@ -18,12 +18,16 @@ it returns `(u_a, v_a, -u_b, -v_b)`, and its inverse belongs outside the sum,
 The system is singular when the two frames never turn relative to each other (every point
 is then as good; the angle criterion rejects such pairs) and, in 3D, along the axis of a
 hinge: a hinge's relative rotations share an axis, every point of that line is an equally
-good pivot, and the system has a null direction. We solve it through an eigendecomposition,
-dropping directions whose eigenvalue is below `rcond` times the largest, i.e. we take the
-minimum-norm solution. Local coordinates are centred on each set's mean centroid, so the
-minimum of `|u_a|² + |u_b|²` along the line of solutions is the point of the hinge line
-nearest the two sets' centroids (the sum of squared distances to two points is least at the
-projection of their midpoint).
+good pivot, and the system has a null direction. We solve it through an eigendecomposition
+(`_symmetric_eig`), dropping directions whose eigenvalue is below `rcond` times the
+largest, i.e. we take the minimum-norm solution. Local coordinates are centred on each
+set's mean centroid, so the minimum of `|u_a|² + |u_b|²` along the line of solutions is
+the point of the hinge line nearest the two sets' centroids (the sum of squared distances
+to two points is least at the projection of their midpoint).
+
+The angle between two frames is the rotation `Q_a,eᵀ Q_b,e`; its spread is the RMS angle of
+each example's relative rotation from their mean rotation (in 2D, the s.d. of the angle
+between the frames; in 3D, of the rotation angle about whatever axis).
 """
 
 from __future__ import annotations
@@ -76,12 +80,64 @@ def set_frames(shapes, masks):
     return jax.vmap(one)(masks)
 
 
+def _det(m):
+    """Determinant of `(..., d, d)` matrices, `d` in {2, 3}, in closed form."""
+    if m.shape[-1] == 2:
+        return m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
+    return jnp.sum(m[..., 0, :] * jnp.cross(m[..., 1, :], m[..., 2, :]), axis=-1)
+
+
 def _project_rotation(m):
-    """The nearest rotation to `m` (polar decomposition by SVD, det +1)."""
+    """The nearest rotation to `m`: in 2D the mean of rotations is a scaled rotation, so
+    normalise it; in 3D the polar decomposition by SVD (det +1)."""
+    if m.shape[-1] == 2:
+        c, s = m[..., 0, 0] + m[..., 1, 1], m[..., 1, 0] - m[..., 0, 1]
+        norm = jnp.maximum(jnp.hypot(c, s), 1e-30)
+        c, s = c / norm, s / norm
+        return jnp.stack([jnp.stack([c, -s], -1), jnp.stack([s, c], -1)], -2)
     u, _, vt = jnp.linalg.svd(m)
-    det = jnp.linalg.det(u @ vt)
-    fix = jnp.ones(m.shape[-1]).at[-1].set(jnp.where(det < 0, -1.0, 1.0))
+    fix = jnp.ones(3).at[-1].set(jnp.where(_det(u @ vt) < 0, -1.0, 1.0))
     return (u * fix) @ vt
+
+
+def _symmetric_eig(a, sweeps: int = 10):
+    """Eigenvalues (ascending) and eigenvectors (columns) of small symmetric matrices
+    `(..., n, n)` by cyclic Jacobi rotations, in plain JAX operations.
+
+    `jnp.linalg.eigh` would do, but it calls LAPACK, and on CPU batched LAPACK calls inside
+    large vmapped graphs have been seen to wedge XLA's thread pool (the Fig 3.11 sweep hung
+    that way, all threads parked, at random); the normal equations here are only 4 x 4 or
+    6 x 6, and ten sweeps reach float32 precision. One rotation per loop step, the pair
+    `(p, q)` picked by one-hot vectors, keeps the compiled loop small."""
+    n = a.shape[-1]
+    unit = jnp.eye(n, dtype=a.dtype)
+    pairs = jnp.asarray([(p, q) for p in range(n - 1) for q in range(p + 1, n)])
+
+    def rotate(k, carry):
+        a, v = carry
+        e_p, e_q = unit[pairs[k % len(pairs), 0]], unit[pairs[k % len(pairs), 1]]
+        # the rotation J (J_pp = J_qq = c, J_pq = s, J_qp = -s) that zeroes a_pq, applied as
+        # A <- Jᵀ A J and V <- V J to the two rows and columns it touches
+        col_p, col_q = a @ e_p, a @ e_q
+        a_pp, a_qq, a_pq = col_p @ e_p, col_q @ e_q, col_q @ e_p
+        theta = 0.5 * jnp.arctan2(2.0 * a_pq, a_qq - a_pp)
+        c, s = jnp.cos(theta)[..., None], jnp.sin(theta)[..., None]
+        a = a + ((c - 1.0) * col_p - s * col_q)[..., :, None] * e_p \
+            + (s * col_p + (c - 1.0) * col_q)[..., :, None] * e_q
+        row_p, row_q = e_p @ a, e_q @ a
+        a = a + e_p[:, None] * ((c - 1.0) * row_p - s * row_q)[..., None, :] \
+            + e_q[:, None] * (s * row_p + (c - 1.0) * row_q)[..., None, :]
+        vp, vq = v @ e_p, v @ e_q
+        v = v + ((c - 1.0) * vp - s * vq)[..., :, None] * e_p \
+            + (s * vp + (c - 1.0) * vq)[..., :, None] * e_q
+        return a, v
+
+    eye = jnp.broadcast_to(unit, a.shape)
+    a, v = jax.lax.fori_loop(0, sweeps * len(pairs), rotate, (a, eye))
+    w = jnp.diagonal(a, axis1=-2, axis2=-1)
+    order = jnp.argsort(w, axis=-1)
+    return (jnp.take_along_axis(w, order, axis=-1),
+            jnp.take_along_axis(v, order[..., None, :], axis=-1))
 
 
 def _rotation_angle(r):
@@ -115,8 +171,7 @@ def pair_pivots(shapes: Float[Array, "E N d"], masks: Bool[Array, "G N"] | Float
     d = shapes.shape[-1]
     origin = jnp.mean(shapes, axis=(0, 1))
     a_mat, t = set_frames(shapes - origin, masks.astype(shapes.dtype))
-    scale = jnp.sqrt(jnp.abs(jnp.linalg.det(a_mat))) if d == 2 else \
-        jnp.cbrt(jnp.linalg.det(a_mat))
+    scale = jnp.sqrt(jnp.abs(_det(a_mat))) if d == 2 else jnp.cbrt(_det(a_mat))
     q = a_mat / scale[..., None, None]
 
     s = jnp.einsum("geij,geik->gjk", a_mat, a_mat)                  # Σ_e A_gᵀ A_g
@@ -130,7 +185,7 @@ def pair_pivots(shapes: Float[Array, "E N d"], masks: Bool[Array, "G N"] | Float
     h = jnp.concatenate([jnp.concatenate([s_a, -c], axis=-1),
                          jnp.concatenate([-jnp.swapaxes(c, -1, -2), s_b], axis=-1)], axis=-2)
     g = jnp.concatenate([g1, g2], axis=-1)
-    w, v = jnp.linalg.eigh(h)
+    w, v = _symmetric_eig(h)
     keep = w > rcond * w[..., -1:]
     inv = jnp.where(keep, 1.0 / jnp.where(keep, w, 1.0), 0.0)
     z = jnp.einsum("abij,abj->abi", v, inv * jnp.einsum("abji,abj->abi", v, g))

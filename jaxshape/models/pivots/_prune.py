@@ -60,12 +60,12 @@ def deleted_residuals(x, w, mean):
 
 
 @jax.jit
-def _prune_step(shapes, masks, bound, exempt):
+def _prune_step(shapes, masks, bound):
     """One pruning step for every set of every trial: the member whose *deleted* residual
     (`deleted_residuals`) is largest is dropped if it exceeds `bound` px and the set has
-    more than three members or is exempt."""
+    more than three members; `bound` is `(T, G)`, one per set."""
 
-    def one_trial(x, m, b, keep):
+    def one_trial(x, m, b):
         def one_set(w):
             mean = procrustes(x, w, tangent=False, tol=GPA_TOL, max_iter=GPA_MAX_ITER).mean
             return deleted_residuals(x, w, mean)
@@ -73,26 +73,25 @@ def _prune_step(shapes, masks, bound, exempt):
         residual = jax.vmap(one_set)(m.astype(x.dtype))              # (G, N)
         residual = jnp.where(m, residual, -1.0)
         worst = jnp.argmax(residual, axis=1)
-        drop = (jnp.max(residual, axis=1) > b) & (jnp.sum(m, axis=1) > 3) & ~keep
+        drop = (jnp.max(residual, axis=1) > b) & (jnp.sum(m, axis=1) > 3)
         return m & ~(drop[:, None] & (jnp.arange(m.shape[1]) == worst[:, None]))
 
-    return jax.vmap(one_trial)(shapes, masks, bound, exempt)
+    return jax.vmap(one_trial)(shapes, masks, bound)
 
 
-def prune_sets(shapes, masks, bound, exempt):
+def prune_sets(shapes, masks, bound):
     """Prune every set of every trial until no member strays (see the module docstring).
 
     **Arguments:**
     - `shapes`: `(T, E, N, d)` the trials' training shapes.
     - `masks`: `(T, G, N)` bool, the sets.
-    - `bound`: `(T,)` the largest deleted residual kept, px.
-    - `exempt`: `(T, G)` bool, sets left as they are.
+    - `bound`: `(T, G)` the largest deleted residual kept in each set, px.
 
     **Returns:** the pruned masks, `(T, G, N)` NumPy bool.
     """
     masks = jnp.asarray(masks)
     for _ in range(masks.shape[-1]):
-        pruned = _prune_step(shapes, masks, bound, exempt)
+        pruned = _prune_step(shapes, masks, bound)
         if bool(jnp.all(pruned == masks)):
             break
         masks = pruned

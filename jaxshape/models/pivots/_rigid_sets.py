@@ -149,7 +149,7 @@ def grow_rigid_sets(
     return tuple(tuple(int(i) for i in np.flatnonzero(row)) for row in members)
 
 
-def rigid_threshold_for_noise(shapes: ArrayIn, sigma_n: float, *, factor: float = 2.0) -> float:
+def rigid_threshold_for_noise(shapes: ArrayIn, sigma_n: float, *, factor: float = 1.5) -> float:
     """A set-inclusion threshold for `grow_rigid_sets` / `annotator` from a known landmark
     noise level, for training sets whose examples share one scale (synthetic data).
 
@@ -159,9 +159,12 @@ def rigid_threshold_for_noise(shapes: ArrayIn, sigma_n: float, *, factor: float 
     `S_e` (eq 3.2) adds `(d / S̄)² Var(S_e) / S̄²`, because moving parts change `S_e` even
     when nothing changes scale. So a rigid pair up to twice the mean distance `S̄` long has
     `D_ij ≲ 2 σ_n² / S̄² + 4 Var(S_e) / S̄²`. The threshold is `factor` times the first
-    term plus the second: with `factor = 2`, a set's largest `D` over its many pairs, about
-    twice the typical one, still passes, while the growing stays "deliberately quite
-    stringent" (§3.3.2.1). Where the examples differ in scale (zoom), `Var(S_e)` measures
+    term plus the second. The default `factor = 1.5` is "deliberately quite stringent"
+    (§3.3.2.1): a set's largest `D` over its many pairs runs to about twice the typical one,
+    so sets come out somewhat smaller than the parts, which the pivot stage tolerates,
+    whereas looser thresholds let sets reach across a pivot (chosen on the pivoting arm of
+    Fig 3.10 over σ_a 8-32 degrees and σ_n 0.5-3 px: 1 gives more wrong pivots, 2 more
+    merged sets). Where the examples differ in scale (zoom), `Var(S_e)` measures
     that and not articulation; give `annotator` a threshold directly instead.
 
     **Arguments:**

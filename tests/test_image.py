@@ -93,6 +93,20 @@ def test_pyramid_halves_each_level():
     assert [lv.shape for lv in tiny] == [(1, 3), (1, 2), (1, 1)]
 
 
+@pytest.mark.parametrize("size", [(240, 320), (37, 50), (7, 9), (5, 2)])
+def test_pyramid_matches_opencv_pyrdown(size):
+    import cv2
+
+    img = np.random.default_rng(3).random(size).astype(np.float32)
+    ours = im.pyramid(img, 3)
+    ref = img
+    for level in ours[1:]:
+        ref = cv2.pyrDown(ref, borderType=cv2.BORDER_REPLICATE)
+        np.testing.assert_allclose(level, ref, atol=1e-6)
+    # The jit-able form is the same computation.
+    np.testing.assert_allclose(jax.jit(im.pyr_down)(img), ours[1], atol=1e-6)
+
+
 # ---- sampling ---------------------------------------------------------------------------
 
 

@@ -1,6 +1,8 @@
 """Layer 0: similarity transforms, weighted Procrustes alignment, contour geometry."""
 
+from ._contour import check_parts as check_parts
 from ._contour import contour_normals as contour_normals
+from ._contour import contour_tangents as contour_tangents
 from ._contour import resample_polyline as resample_polyline
 from ._contour import signed_area as signed_area
 from ._polar import from_cylindrical as from_cylindrical

@@ -13,20 +13,62 @@ def signed_area(points: Float[Array, "N 2"]) -> Float[Array, ""]:
     return 0.5 * jnp.sum(x * jnp.roll(y, -1) - jnp.roll(x, -1) * y)
 
 
-def contour_normals(points: Float[Array, "N 2"], closed: bool = True) -> Float[Array, "N 2"]:
+def check_parts(parts, n_points: int) -> tuple[tuple[int, int], ...] | None:
+    """Validate a `parts` argument: None, or consecutive `(start, stop)` index ranges that
+    tile `0..n_points` (each at least 2 landmarks). Returns it as a tuple of int pairs."""
+    if parts is None:
+        return None
+    try:
+        out = tuple((int(a), int(b)) for a, b in parts)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"parts: expected a sequence of (start, stop) pairs, got {parts!r}"
+        ) from None
+    edge = 0
+    for a, b in out:
+        if a != edge or b - a < 2:
+            raise ValueError(
+                f"parts: expected consecutive ranges of >= 2 landmarks tiling 0..{n_points}, "
+                f"got {out!r}"
+            )
+        edge = b
+    if edge != n_points:
+        raise ValueError(f"parts: the ranges end at {edge}, expected {n_points}; got {out!r}")
+    return out
+
+
+def _tangents(points, closed: bool):
+    if closed:
+        return jnp.roll(points, -1, axis=-2) - jnp.roll(points, 1, axis=-2)
+    inner = points[..., 2:, :] - points[..., :-2, :]
+    first = points[..., 1:2, :] - points[..., :1, :]
+    last = points[..., -1:, :] - points[..., -2:-1, :]
+    return jnp.concatenate([first, inner, last], axis=-2)
+
+
+def contour_tangents(points, closed: bool = True, parts=None):
+    """The (unnormalised) tangents `x_{i+1} - x_{i-1}` of a contour `(..., N, d)`, or of each
+    of its `parts` (static `(start, stop)` ranges, each its own contour, closed or open as
+    `closed` says)."""
+    if parts is None:
+        return _tangents(points, closed)
+    return jnp.concatenate([_tangents(points[..., a:b, :], closed) for a, b in parts], axis=-2)
+
+
+def contour_normals(
+    points: Float[Array, "N 2"], closed: bool = True, parts=None
+) -> Float[Array, "N 2"]:
     """Unit normals of a 2D contour at its landmarks.
 
     The tangent at landmark `i` is `x_{i+1} - x_{i-1}` (wrapping round when `closed`; one-sided
     at the ends of an open contour) and the normal is the tangent turned by -90°:
     `n = (t_y, -t_x) / |t|`. For a closed contour of positive `signed_area` it points outwards.
-    A landmark whose neighbours coincide gets a zero normal rather than NaN.
+    A landmark whose neighbours coincide gets a zero normal rather than NaN. With `parts`
+    (static `(start, stop)` ranges tiling the landmarks, e.g. the four outlines of the
+    49-landmark lamp), each range is a contour of its own.
     """
-    if closed:
-        tangent = jnp.roll(points, -1, axis=0) - jnp.roll(points, 1, axis=0)
-    else:
-        inner = points[2:] - points[:-2]
-        tangent = jnp.concatenate([points[1:2] - points[:1], inner, points[-1:] - points[-2:-1]])
-    normal = jnp.stack([tangent[:, 1], -tangent[:, 0]], axis=-1)
+    tangent = contour_tangents(points, closed, parts)
+    normal = jnp.stack([tangent[..., 1], -tangent[..., 0]], axis=-1)
     length = jnp.linalg.norm(normal, axis=-1, keepdims=True)
     return jnp.where(length > 0, normal / jnp.where(length > 0, length, 1.0), 0.0)
 

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_positive_float
-from ..geometry import contour_normals
+from ..geometry import check_parts, contour_normals
 from ._profiles import (
     PackedImage,
     as_packed,
@@ -81,6 +81,7 @@ def strongest_edges(
     spacing: float = 1.0,
     polarity: int = 0,
     min_strength: float = 0.0,
+    parts=None,
 ) -> EdgeEvidence:
     """The strongest edge along each landmark's normal: the ASM's suggested movements `dX_i`
     and their weights `W_i` (Heap 1998, §2.2.3, Fig. 2.3; §6.3.1).
@@ -102,6 +103,7 @@ def strongest_edges(
     - `normals`: `(N, 2)` unit normals; by default `jaxshape.geometry.contour_normals(points,
       closed)`.
     - `closed`: whether the contour is closed (only used to compute the normals).
+    - `parts`: optional static `(start, stop)` ranges, each a contour of its own (normals).
     - `n_samples`: `K >= 3` samples per profile (static); the search reaches
       `L = (K-1)/2 * spacing` pixels either side.
     - `spacing`: distance between samples (px).
@@ -118,7 +120,9 @@ def strongest_edges(
                 f"points: expected at least {1 if closed else 2} landmarks to take normals "
                 f"from, got shape {tuple(points.shape)}"
             )
-        normals = contour_normals(points.astype(jnp.float32), closed)
+        normals = contour_normals(
+            points.astype(jnp.float32), closed, check_parts(parts, points.shape[0])
+        )
     else:
         normals = check_xy(normals, "normals", rank=2)
         if normals.shape != points.shape:

@@ -46,6 +46,7 @@ from jax import lax
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, as_float_array, check_finite, check_positive_float, is_tracer
+from ..geometry import check_parts, contour_tangents
 from ._profiles import (
     PackedImage,
     as_packed,
@@ -59,35 +60,26 @@ from ._profiles import (
 _NAN_BITS = 0x7FC00000  # a quiet NaN's bit pattern
 
 
-def _contour_normals_xy(x: Array, y: Array, closed: bool) -> tuple[Array, Array]:
+def _contour_normals_xy(x: Array, y: Array, closed: bool, parts=None) -> tuple[Array, Array]:
     """`jaxshape.geometry.contour_normals` on coordinate planes `(..., N)`: the same
     formula, written without a norm reduction (which XLA would hand to YNNPACK unfused)."""
-    if closed:
-        tx = jnp.roll(x, -1, axis=-1) - jnp.roll(x, 1, axis=-1)
-        ty = jnp.roll(y, -1, axis=-1) - jnp.roll(y, 1, axis=-1)
-    else:
-
-        def one_sided(c):
-            return jnp.concatenate(
-                [c[..., 1:2] - c[..., :1], c[..., 2:] - c[..., :-2], c[..., -1:] - c[..., -2:-1]],
-                axis=-1,
-            )
-
-        tx, ty = one_sided(x), one_sided(y)
+    t = contour_tangents(jnp.stack([x, y], axis=-1), closed, parts)
+    tx, ty = t[..., 0], t[..., 1]
     length2 = tx * tx + ty * ty
     positive = length2 > 0
     inv = jnp.where(positive, lax.rsqrt(jnp.where(positive, length2, 1.0)), 0.0)
     return ty * inv, -tx * inv
 
 
-def _samples(packed: PackedImage, shapes: Array, sigma, closed: bool, n_samples: int, spacing):
+def _samples(packed: PackedImage, shapes: Array, sigma, closed: bool, n_samples: int, spacing,
+             parts=None):
     """`S(X_i + d_k n_i) g(d_k)`, shape `(B, N, K)`, for shapes `(B, N, 2)`; and a `(B, N)`
     term that is 0 for a finite landmark and NaN otherwise."""
     x, y = shapes[..., 0], shapes[..., 1]
     # OR-ed into each landmark's score bits, this makes a shape with a NaN or infinite
     # landmark score NaN (clamping alone would turn an infinite one into a finite score).
     poison = jnp.where(jnp.isfinite(x) & jnp.isfinite(y), 0, _NAN_BITS)
-    nx, ny = _contour_normals_xy(x, y, closed)
+    nx, ny = _contour_normals_xy(x, y, closed, parts)
     offsets = (np.arange(n_samples, dtype=np.float32) - (n_samples - 1) / 2) * np.float32(spacing)
     d = jnp.asarray(offsets)
     proximity = jnp.exp(-0.5 * jnp.square(d / sigma))
@@ -113,11 +105,12 @@ def _max_nonnegative(values: Array, poison: Array) -> Array:
     return lax.bitcast_convert_type(jnp.max(bits, axis=-1, initial=0) | poison, jnp.float32)
 
 
-def _fitness_impl(edges, shapes, sigma, temperature, *, closed, n_samples, spacing, smooth):
+def _fitness_impl(edges, shapes, sigma, temperature, *, closed, n_samples, spacing, smooth,
+                  parts=None):
     packed = as_packed(edges, margin_for(n_samples, spacing))
     batch_shape = shapes.shape[:-2]
     flat = shapes.reshape((-1,) + shapes.shape[-2:]).astype(jnp.float32)
-    values, poison = _samples(packed, flat, sigma, closed, n_samples, spacing)
+    values, poison = _samples(packed, flat, sigma, closed, n_samples, spacing, parts)
     if smooth:
         values = jnp.maximum(values, 0.0)
         weights = jax.nn.softmax(values / temperature, axis=-1)
@@ -128,13 +121,18 @@ def _fitness_impl(edges, shapes, sigma, temperature, *, closed, n_samples, spaci
     return jnp.mean(best, axis=-1).reshape(batch_shape)
 
 
-@functools.cache
-def compiled_fitness(closed: bool, n_samples: int, spacing: float, smooth: bool):
+def compiled_fitness(closed: bool, n_samples: int, spacing: float, smooth: bool, parts=None):
     """The jitted fitness for one set of static options: `f(edges, shapes, sigma,
     temperature)`. One function object per option set, so calls with the same options hit
     one compilation cache (and dispatch without keyword arguments, the fast path)."""
+    return _compiled(bool(closed), int(n_samples), float(spacing), bool(smooth), parts)
+
+
+@functools.cache
+def _compiled(closed, n_samples, spacing, smooth, parts):
     return jax.jit(functools.partial(
-        _fitness_impl, closed=closed, n_samples=n_samples, spacing=spacing, smooth=smooth
+        _fitness_impl, closed=closed, n_samples=n_samples, spacing=spacing, smooth=smooth,
+        parts=parts,
     ))
 
 
@@ -155,13 +153,14 @@ def _check_shapes(shapes):
     return shapes
 
 
-def _run(edges, shapes, closed, n_samples, spacing, sigma, temperature, smooth):
+def _run(edges, shapes, closed, n_samples, spacing, sigma, temperature, smooth, parts=None):
     edges = check_image(edges, "edges")
     shapes = _check_shapes(shapes)
     if not closed and shapes.shape[-2] < 2:
         raise ValueError(
             f"shapes: an open contour needs at least 2 landmarks, got {tuple(shapes.shape)}"
         )
+    parts = check_parts(parts, shapes.shape[-2])
     n_samples, spacing = check_profile_args(n_samples, spacing)
     if is_tracer(spacing):
         raise ValueError("spacing: expected a Python number (it sets array sizes), got a tracer")
@@ -171,7 +170,7 @@ def _run(edges, shapes, closed, n_samples, spacing, sigma, temperature, smooth):
         sigma = check_positive_float(sigma, "sigma")
     if not is_tracer(temperature):
         temperature = check_positive_float(temperature, "temperature")
-    fn = compiled_fitness(bool(closed), n_samples, float(spacing), smooth)
+    fn = compiled_fitness(bool(closed), n_samples, float(spacing), smooth, parts)
     out = fn(edges, shapes, sigma, temperature)
     if isinstance(shapes, jax.Array) and not is_tracer(out):
         # The image was checked finite, so a NaN score means a non-finite landmark.
@@ -191,6 +190,7 @@ def fitness(
     n_samples: int = 21,
     spacing: float = 1.0,
     sigma: float | Array | None = None,
+    parts=None,
 ) -> Float[Array, "*batch"]:
     r"""The contour fitness of one shape or of many (Heap 1998, §2.2.4; §5.4, footnote 2).
 
@@ -209,6 +209,8 @@ def fitness(
       `pack_image` (pack once per frame when scoring many populations on one image).
     - `shapes`: `(N, 2)` one shape, or `(..., N, 2)` a population (e.g. `(P, N, 2)`).
     - `closed`: whether the contours are closed (for the normals at the ends).
+    - `parts`: optional static `(start, stop)` landmark ranges, each a contour of its own
+      (`jaxshape.geometry.contour_normals`), e.g. a lamp drawn as four outlines.
     - `n_samples`: `K`, samples per normal (static; odd, so that `d = 0` is sampled).
     - `spacing`: distance between samples in px (static).
     - `sigma`: the proximity weight's standard deviation in px; default `L / 2`, so an edge at
@@ -216,7 +218,7 @@ def fitness(
 
     **Returns:** the fitness, shape `shapes.shape[:-2]` (a scalar for one shape).
     """
-    return _run(edges, shapes, closed, n_samples, spacing, sigma, 1.0, smooth=False)
+    return _run(edges, shapes, closed, n_samples, spacing, sigma, 1.0, smooth=False, parts=parts)
 
 
 def smooth_fitness(
@@ -228,6 +230,7 @@ def smooth_fitness(
     spacing: float = 1.0,
     sigma: float | Array | None = None,
     temperature: float | Array = 0.05,
+    parts=None,
 ) -> Float[Array, "*batch"]:
     r"""A differentiable fitness for gradient-based refinement: `fitness` with the maximum
     along each normal replaced by a soft-max.
@@ -238,6 +241,8 @@ def smooth_fitness(
     that tends to `fitness` as `temperature` τ → 0 and never exceeds it. Its gradient with
     respect to the landmarks (through the sample positions and the normals) is what
     `jax.grad` gives; it is continuous except where a sample crosses a pixel boundary (the
-    bilinear surface has creases there). Same arguments as `fitness`, plus `temperature`.
+    bilinear surface has creases there). Same arguments as `fitness` (including `parts`), plus
+    `temperature`.
     """
-    return _run(edges, shapes, closed, n_samples, spacing, sigma, temperature, smooth=True)
+    return _run(edges, shapes, closed, n_samples, spacing, sigma, temperature, smooth=True,
+                parts=parts)

@@ -13,7 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validation import ArrayIn, check_key, check_positive_float, check_positive_int
-from ._profiles import PackedImage, check_image, check_xy
+from ..geometry import check_parts
+from ._profiles import check_xy
 
 # Supersampling factor for anti-aliasing, and OpenCV's fixed-point fraction bits: vertices
 # are placed to 1/16 of a supersampled pixel, 1/128 of an output pixel.
@@ -68,6 +69,7 @@ def render_shape(
     background: float = 0.1,
     foreground: float = 0.9,
     clutter: int = 0,
+    parts=None,
 ) -> np.ndarray:
     """A synthetic grey image of a shape: a filled polygon on a plain dark background.
 
@@ -85,6 +87,8 @@ def render_shape(
     - `shape`: `(N, 2)` landmarks, `N >= 2` (`>= 3` for a closed shape).
     - `size`: `(height, width)` of the image.
     - `closed`, `blur`, `noise`, `contrast`, `background`, `foreground`, `clutter`: as above.
+    - `parts`: optional `(start, stop)` landmark ranges, each drawn as a polygon of its own
+      (their union is filled), e.g. the four outlines of the 49-landmark lamp.
 
     **Returns:** `(height, width)` float32 NumPy image in `[0, 1]`, indexed `[row, col]`.
     """
@@ -111,7 +115,10 @@ def render_shape(
     canvas = np.full((height * _SUPERSAMPLE, width * _SUPERSAMPLE), float(background), np.float32)
     _clutter(rng, canvas, clutter, (height, width))
     value = float(background) + contrast * (float(foreground) - float(background))
-    _fill(canvas, [shape], value, closed, thickness=0 if closed else 2)
+    parts = check_parts(parts, shape.shape[0])
+    pieces = [shape] if parts is None else [shape[a:b] for a, b in parts]
+    for piece in pieces:  # one call per polygon: fillPoly alternates fill where they overlap
+        _fill(canvas, [piece], value, closed, thickness=0 if closed else 2)
     image = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
     if blur > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur, sigmaY=blur,
@@ -119,36 +126,3 @@ def render_shape(
     if noise > 0:
         image = image + rng.normal(0.0, noise, image.shape).astype(np.float32)
     return np.clip(image, 0.0, 1.0).astype(np.float32)
-
-
-def pyramid(image: ArrayIn, levels: int) -> tuple[np.ndarray, ...]:
-    """A Gaussian image pyramid for multi-resolution search (Heap 1998, §2.2.3; Cootes et al.).
-
-    Level 0 is the image itself; each next level is the previous one smoothed by OpenCV's
-    5x5 Gaussian and subsampled by 2 (`cv2.pyrDown`: size `((H+1)//2, (W+1)//2)`, output pixel
-    `i` centred on input pixel `2i`), so a point `(x, y)` of level 0 is at `(x, y) / 2**l` in
-    level `l`. A 1-pixel side stays 1. Runs in OpenCV on NumPy (not jit-able).
-
-    **Arguments:**
-    - `image`: `(H, W)` grey image.
-    - `levels`: how many images to return (>= 1).
-
-    **Returns:** a tuple of `levels` float32 NumPy images, finest first.
-    """
-    image = check_image(image)
-    if isinstance(image, PackedImage):
-        raise ValueError("image: expected a plain (H, W) image, not a PackedImage")
-    levels = check_positive_int(levels, "levels")
-    out = [np.asarray(image, dtype=np.float32)]
-    for _ in range(levels - 1):
-        prev = out[-1]
-        h, w = prev.shape
-        if h == 1 and w == 1:
-            out.append(prev.copy())
-            continue
-        # pyrDown cannot shrink a side of 1; replicate such a side to 2 first.
-        src = np.repeat(prev, 2, axis=0) if h == 1 else prev
-        src = np.repeat(src, 2, axis=1) if w == 1 else src
-        nxt = cv2.pyrDown(src, borderType=cv2.BORDER_REPLICATE)
-        out.append(np.ascontiguousarray(nxt, dtype=np.float32))
-    return tuple(out)

@@ -1,5 +1,28 @@
 """Layer 3: synthetic data sets with ground truth (Heap 1998, §3.4.1, §3.4.2, §4.4.1, §4.4.2)."""
 
+from ._hand2d import POSE_SIZE as POSE_SIZE
+from ._hand2d import HandFrame as HandFrame
+from ._hand2d import HandGeometry as HandGeometry
+from ._hand2d import HandPose as HandPose
+from ._hand2d import clutter_backdrop as clutter_backdrop
+from ._hand2d import hand_polygons as hand_polygons
+from ._hand2d import render_hand as render_hand
+from ._hand2d_sequences import GESTURES as GESTURES
+from ._hand2d_sequences import SMOOTH_TRANSITIONS as SMOOTH_TRANSITIONS
+from ._hand2d_sequences import SUDDEN_FRAMES as SUDDEN_FRAMES
+from ._hand2d_sequences import SUDDEN_TRANSITIONS as SUDDEN_TRANSITIONS
+from ._hand2d_sequences import THREE_GESTURES as THREE_GESTURES
+from ._hand2d_sequences import GestureStep as GestureStep
+from ._hand2d_sequences import HandSequence as HandSequence
+from ._hand2d_sequences import HandShapeSet as HandShapeSet
+from ._hand2d_sequences import hand_sequence as hand_sequence
+from ._hand2d_sequences import hand_shape_set as hand_shape_set
+from ._hand2d_sequences import hand_test_sequence as hand_test_sequence
+from ._hand2d_sequences import hand_test_steps as hand_test_steps
+from ._hand2d_sequences import hand_training_sequence as hand_training_sequence
+from ._hand2d_sequences import three_gesture_steps as three_gesture_steps
+from ._hand2d_sequences import three_gestures as three_gestures
+from ._hand2d_sequences import training_steps as training_steps
 from ._lamp10 import LAMP10_EDGES as LAMP10_EDGES
 from ._lamp10 import LAMP10_MAPPING as LAMP10_MAPPING
 from ._lamp10 import LAMP10_RIGID_PAIRS as LAMP10_RIGID_PAIRS

@@ -24,6 +24,7 @@ Usage: python benchmarks/perf_fitness.py [--quick] [--json PATH] [--plot PATH]
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -221,6 +222,36 @@ def run_flagged(sizes, seed: int, quick: bool) -> dict | None:
             return json.load(f)
 
 
+def measure_asm(key, n_modes: int = 16) -> dict:
+    """One jitted ASM iteration, and a whole 20-iteration search in one compiled call, for
+    one shape of 100 landmarks and `n_modes` modes on a 320x240 image (warm latencies)."""
+    import equinox as eqx
+
+    from jaxshape import fit, models
+    from jaxshape.geometry import Similarity2D
+
+    theta = jnp.linspace(0, 2 * jnp.pi, N_LANDMARKS, endpoint=False)
+    k1, k2 = jax.random.split(key)
+    coef = 0.04 * jax.random.normal(k1, (400, 2 * n_modes))
+    harm = jnp.arange(2, n_modes + 2)
+    radius = 1 + coef[:, :n_modes] @ jnp.cos(harm[:, None] * theta) + coef[:, n_modes:] @ (
+        jnp.sin(harm[:, None] * theta))
+    shapes = 70 * jnp.stack([radius * jnp.cos(theta), -radius * jnp.sin(theta)], -1)
+    pdm = models.PDM.fit(shapes, n_modes=n_modes)
+    pose = Similarity2D.create((160.0, 120.0), 1.0, 0.0)
+    img = image.render_shape(k2, pose.apply(pdm.from_params(0.5 * pdm.sd)), SIZE)
+    prepared = fit.prepare_image(img)
+    start = Similarity2D.create((163.0, 118.0), 1.0, 0.03)
+    b0 = jnp.zeros(n_modes)
+    out = {"n_landmarks": N_LANDMARKS, "n_modes": n_modes, "n_samples": N_SAMPLES}
+    for label, n_iter in (("one_iteration", 1), ("search_20_iterations", 20)):
+        opts = fit.ASMOptions(n_iter=n_iter, tol=0.0)  # tol 0: exactly n_iter iterations
+        # The model and image are arguments (not baked-in constants); the pose and b too.
+        call = eqx.filter_jit(functools.partial(fit.asm_search, options=opts))
+        out[label] = _common.time_call(call, pdm, prepared, start, b0, repeats=9, inner=200)
+    return out
+
+
 def ms(s: float) -> str:
     return f"{1e3 * s:.2f}"
 
@@ -285,6 +316,13 @@ def main():
         print(f"straightforward jit(vmap) at 10,000 shapes with the flag: {ms(fn['median_s'])} ms; "
               f"gather limit there {flagged['gathers_per_s'] / 1e9:.2f} G/s")
 
+    asm_t = measure_asm(key)
+    print(f"ASM, one shape ({asm_t['n_landmarks']} landmarks, t = {asm_t['n_modes']}, "
+          f"{asm_t['n_samples']} samples): one jitted iteration "
+          f"{1e6 * asm_t['one_iteration']['median_s']:.0f} µs; a whole 20-iteration search in "
+          f"one compiled call {1e3 * asm_t['search_20_iterations']['median_s']:.3f} ms "
+          f"(goal <= 0.5 ms)")
+
     t10 = here["sizes"].get("10000")
     if t10 is not None:
         t_ms = 1e3 * t10["public_median_s"]
@@ -325,6 +363,7 @@ def main():
                    "image": SIZE, "seed": args.seed, "quick": args.quick},
         "jax": here, "numpy": {str(k): v for k, v in numpy_rows.items()},
         "flagged": flagged, "numpy_vs_jax_max_abs_diff": agree, "outcome": outcome,
+        "asm": asm_t,
         "goals": {"ms_at_10000": 40, "ratio_vs_numpy": 8},
     })
 

@@ -34,12 +34,25 @@ class HybridPDM(AbstractShapeModel):
     - `mapping`: the calibrated `HybridMapping`.
     - `linear`: the linear PDM in `q` space (its `mean` is `q̄`, its modes act on `q`).
     - `weights`: the alignment weights of the training shapes (see `fit`), or None.
+    - `residual_method`: how `residual_to_params` maps landmark movements into `q` (static):
+      `"exact"` (the linearisation of the map, references' movements included) or
+      `"thesis"` (eq 3.10 as printed: each landmark's own movement about its centre, 2D
+      only). ASM search is more stable with `"thesis"` when polar parts hang off each other
+      (a small movement of a reference landmark turns every landmark measured from it).
     """
 
     mean: Float[Array, "N d"]
     mapping: HybridMapping
     linear: PDM
     weights: Float[Array, " N"] | None = None
+    residual_method: str = eqx.field(static=True, default="exact")
+
+    def __check_init__(self):
+        if self.residual_method not in ("exact", "thesis"):
+            raise ValueError(f"residual_method: expected 'exact' or 'thesis', got "
+                             f"{self.residual_method!r}")
+        if self.residual_method == "thesis" and self.mapping.dim != 2:
+            raise ValueError("residual_method: 'thesis' is the 2D eq 3.10; use 'exact' in 3D")
 
     @classmethod
     def fit(
@@ -53,6 +66,7 @@ class HybridPDM(AbstractShapeModel):
         weights: ArrayIn | str | None = "cartesian",
         limit: str = "box",
         n_sd: float = 3.0,
+        residual_method: str = "exact",
     ) -> HybridPDM:
         """Fit a hybrid PDM.
 
@@ -68,6 +82,7 @@ class HybridPDM(AbstractShapeModel):
           length, consistent; it falls back to uniform weights when fewer than `d`
           landmarks are Cartesian. `None` is uniform; or give `(N,)` weights.
         - `variance`, `n_modes`, `align`, `limit`, `n_sd`: as `PDM.fit`.
+        - `residual_method`: `"exact"` or `"thesis"` (see the class docstring).
         """
         if not isinstance(mapping, HybridMapping):
             raise ValueError(f"mapping: expected a HybridMapping, got {type(mapping).__name__}")
@@ -90,7 +105,7 @@ class HybridPDM(AbstractShapeModel):
         q = _batch_forward(mapping, aligned)
         linear = PDM.fit(q, variance, n_modes=n_modes, align=False, limit=limit, n_sd=n_sd)
         return cls(mean=mapping.inverse(linear.mean), mapping=mapping, linear=linear,
-                   weights=weights)
+                   weights=weights, residual_method=residual_method)
 
     @property
     def n_params(self) -> int:
@@ -118,4 +133,5 @@ class HybridPDM(AbstractShapeModel):
     def residual_to_params(self, x: Float[Array, "N d"], dx: Float[Array, "N d"]):
         """`db = Pᵀ M(dx, x)`: landmark movements mapped into the hybrid frame by eq 3.10
         (`HybridMapping.residual`), then projected onto the modes (§3.5)."""
-        return self.linear.residual_to_params(None, self.mapping.residual(x, dx))
+        dq = self.mapping.residual(x, dx, method=self.residual_method)
+        return self.linear.residual_to_params(None, dq)

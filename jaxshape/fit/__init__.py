@@ -1,0 +1,22 @@
+"""Layer 2: fitting shape models to images (Heap 1998, §2.2.3, §3.5, §4.5, §6.3).
+
+- `asm`: Active Shape Model search for any model through the shape-model protocol (eqs
+  2.7-2.12; hybrid models through eq 3.10; HPDM constraints; weights and directional
+  weights, eqs 6.15-6.18 in 2D), multi-resolution, in one compiled loop; ASM tracking over a
+  frame sequence (`lax.scan`).
+- `refine`: gradient-based pose-and-shape refinement with optimistix, vmapped over starts.
+"""
+
+from ._asm import ASMImage as ASMImage
+from ._asm import ASMOptions as ASMOptions
+from ._asm import ASMResult as ASMResult
+from ._asm import ASMTrack as ASMTrack
+from ._asm import asm as asm
+from ._asm import asm_search as asm_search
+from ._asm import asm_track as asm_track
+from ._asm import prepare_image as prepare_image
+from ._asm import prepare_levels as prepare_levels
+from ._asm import track_frames as track_frames
+from ._refine import RefineResult as RefineResult
+from ._refine import refine as refine
+from ._refine import refine_many as refine_many

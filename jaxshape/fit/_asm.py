@@ -1,0 +1,515 @@
+r"""Active Shape Model search (Heap 1998, §2.2.3, eqs 2.7-2.12), for any shape model.
+
+One iteration, with the model instance `X = M(s, θ)[x(b)] + X_c` (eq 2.6) in the image:
+
+1. **Evidence.** Along each landmark's normal, the strongest edge of the grey-level profile
+   (`jaxshape.image.strongest_edges`): a suggested movement `dX_i` and a weight `W_i` (the
+   edge's strength; 0 where no edge was found).
+2. **Pose.** `weighting="none"` is the thesis's ASM, eqs 2.7-2.10:
+   `dX_c = mean_i dX_i`, `ds = mean_i (dX_i - dX_c)·(X_i - X_c) / |X_i - X_c|²`,
+   `dθ = mean_i (dX_i - dX_c)·R(X_i - X_c) / |X_i - X_c|²`, then `s ← s(1 + ds)`,
+   `θ ← θ + dθ`, `X_c ← X_c + dX_c`. `"weighted"` is the weighted least-squares pose of §6.3.2
+   written in 2D: `du = Σ W_i dX_i / Σ W_i` (eq 6.8); the scale ratio of eq 6.9,
+   `√(Σ W_i |c_i|² / Σ W_i |a_i|²)`; the rotation of the weighted Arun solution (eqs
+   6.10-6.12), which in 2D is `dθ = atan2(Σ W_i a_i × c_i, Σ W_i a_i · c_i)`, with
+   `a_i = X_i - u_W`, `c_i = X_i + dX_i - (u_W + du)` taken about the weighted centroid
+   `u_W = Σ W_i X_i / Σ W_i` (as Arun's method requires; the thesis writes the model's
+   origin `u`, the same point when the weights are equal), the scaling and rotation applied
+   about `u_W`. `"directional"` uses the directional
+   weights of eqs 6.15-6.17 in those same formulas: `W_u,i = W_i (|n_x|, |n_y|)` per axis,
+   `W_s,i = W_i |n̂·â|`, `W_R,i = √(W_i² - W_s,i²)`. We read `dX_i` in eqs 6.15-6.18 as its
+   unit direction, which is `±n_i` (the thesis's formulas mix units otherwise).
+3. **Residual into the model frame** (eq 2.11): `dx = M'^{-1}[X + dX] - x`, `M'` the new
+   pose.
+4. **Shape.** `"none"`: `db = model.residual_to_params(x, dx)` — `Pᵀ dx` for a PDM or HPDM
+   (eq 2.12), the eq 3.10 map `dq = M(dx, x)` then `Pᵀ dq` for a hybrid PDM.
+   `"weighted"` / `"directional"`: the weighted least-squares `db` minimising
+   `Σ_i (dx_i - J_i db)ᵀ W_i (dx_i - J_i db)` with `J = ∂x/∂b` (the model's Jacobian at `b`:
+   `P` for a linear PDM, the exact linearisation of a hybrid or polynomial model) and
+   `W_i` the landmark weight (`W_i I`), or eq 6.18's `diag(W_i |n_x|, W_i |n_y|)` given in the
+   image frame and rotated into the model frame. `shape_update="diagonal"` solves it as
+   eq 6.14 does, one parameter at a time (`db_j = p_jᵀ W dx / p_jᵀ W p_j`); the default
+   `"exact"` solves the `t x t` normal equations (with a ridge of `1e-6` of their mean
+   diagonal, so landmarks without evidence leave the parameters only they determine alone).
+5. **Constraint.** `b ← model.constrain(b + db)` (PDM: ±3√λ; HPDM: its patch constraint).
+
+The search repeats until the landmarks move less than `tol` pixels (of the full-resolution
+image) on average in an iteration, or `n_iter` iterations have run, inside one
+`lax.while_loop`. Multi-resolution search runs it on each level of a Gaussian pyramid,
+coarsest first, the pose scaled by `2^-l` on level `l`; profiles keep their length in pixels
+of the level, so coarse levels search far.
+The fitness (`jaxshape.image.fitness`) of every iteration's instance is recorded.
+Everything is a pure function of arrays: `asm_search` can be `jit`-ed and `vmap`-ed over
+starting poses, shapes, or images; `asm_track` runs a whole sequence in one `lax.scan`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int
+
+from .._validation import (
+    ArrayIn,
+    as_float_array,
+    check_finite,
+    check_positive_float,
+    check_positive_int,
+)
+from ..geometry import Similarity2D, check_parts, contour_normals
+from ..image import PackedImage
+from ..image._evidence import (
+    _check_polarity,
+    _edge_image,
+    _gaussian_taps,
+    _smooth_axis,
+    _strongest_edges,
+)
+from ..image._fitness import compiled_fitness
+from ..image._profiles import _pack, check_image, half_length, margin_for, profile_offsets
+from ..image._pyramid import pyramid_levels
+from ..models import AbstractShapeModel
+
+WEIGHTINGS = ("none", "weighted", "directional")
+SHAPE_UPDATES = ("exact", "diagonal")
+
+
+@dataclasses.dataclass(frozen=True)
+class ASMOptions:
+    """The static settings of an ASM search (hashable: one compilation per distinct set).
+
+    - `n_iter`: the most iterations per pyramid level (>= 1).
+    - `n_samples`, `spacing`: `K` profile samples per landmark, `spacing` px apart (at the
+      level searched), so the search reaches `±(K-1)/2 * spacing` px.
+    - `weighting`: `"none"` (eqs 2.7-2.12), `"weighted"` (`W_i`, §6.3.2) or `"directional"`
+      (eqs 6.15-6.18); see the module docstring.
+    - `shape_update`: `"exact"` or `"diagonal"` (eq 6.14), for the weighted updates.
+    - `polarity`: 0, +1 or -1, the sign of the intensity change to look for along the normal
+      (`jaxshape.image.strongest_edges`).
+    - `closed`, `parts`: the contour's structure, for the normals (and the fitness).
+    - `tol`: stop a level when the landmarks' mean movement in an iteration falls below this
+      (full-resolution px).
+    - `min_strength`: the intensity change an edge must exceed to count.
+    """
+
+    n_iter: int = 20
+    n_samples: int = 21
+    spacing: float = 1.0
+    weighting: str = "none"
+    shape_update: str = "exact"
+    polarity: int = 0
+    closed: bool = True
+    parts: tuple[tuple[int, int], ...] | None = None
+    tol: float = 0.01
+    min_strength: float = 0.0
+
+    def __post_init__(self):
+        check_positive_int(self.n_iter, "n_iter")
+        n = check_positive_int(self.n_samples, "n_samples", minimum=3)
+        check_positive_float(self.spacing, "spacing")
+        if self.weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting: expected one of {WEIGHTINGS}, got {self.weighting!r}")
+        if self.shape_update not in SHAPE_UPDATES:
+            raise ValueError(
+                f"shape_update: expected one of {SHAPE_UPDATES}, got {self.shape_update!r}"
+            )
+        _check_polarity(self.polarity)
+        check_positive_float(self.tol, "tol", allow_zero=True)
+        check_positive_float(self.min_strength, "min_strength", allow_zero=True)
+        object.__setattr__(self, "n_samples", n)
+        object.__setattr__(self, "closed", bool(self.closed))
+        if self.parts is not None:
+            object.__setattr__(self, "parts", tuple((int(a), int(b)) for a, b in self.parts))
+
+
+class ASMImage(eqx.Module):
+    """An image prepared for ASM search: at every pyramid level (finest first), the smoothed
+    grey levels (for the profiles) and the edge-strength image (for the fitness), packed
+    for one-gather bilinear sampling (`jaxshape.image.PackedImage`)."""
+
+    grey: tuple[PackedImage, ...]
+    edges: tuple[PackedImage, ...]
+
+    @property
+    def levels(self) -> int:
+        return len(self.grey)
+
+
+def _smooth(image, sigma: float):
+    if sigma <= 0:
+        return image
+    taps = _gaussian_taps(sigma)
+    return _smooth_axis(_smooth_axis(image, taps, 0), taps, 1)
+
+
+def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int) -> ASMImage:
+    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin` static),
+    for use inside compiled code such as a tracker's `lax.scan` over frames."""
+    grey, edges = [], []
+    for level in pyramid_levels(image, levels):
+        smooth = _smooth(level, sigma)
+        grey.append(_pack(smooth, margin))
+        edges.append(_pack(_edge_image(smooth, full_strength, sigma=0.0), margin))
+    return ASMImage(tuple(grey), tuple(edges))
+
+
+def prepare_image(
+    image: ArrayIn,
+    *,
+    levels: int = 1,
+    sigma: float = 1.0,
+    full_strength: float = 0.25,
+    margin: int = 24,
+) -> ASMImage:
+    """An image ready for `asm` / `asm_search`: a `levels`-level Gaussian pyramid
+    (`jaxshape.image.pyramid`), each level smoothed by a Gaussian of `sigma` px, its edge
+    strengths `min(|∇I| / full_strength, 1)` (`jaxshape.image.edge_image`), both packed with
+    `margin` px of replicated border (profiles reaching no further than `margin/2 - 1` px
+    beyond the image need no per-sample clamping in the fitness). Prepare once, search many
+    times (e.g. from many starting poses)."""
+    image = check_image(image)
+    if isinstance(image, PackedImage):
+        raise ValueError("image: expected a plain (H, W) grey image, not a PackedImage")
+    levels = check_positive_int(levels, "levels")
+    sigma = check_positive_float(sigma, "sigma", allow_zero=True)
+    full_strength = check_positive_float(full_strength, "full_strength")
+    margin = check_positive_int(margin, "margin")
+    return _prepare_jit(jnp.asarray(image, jnp.float32), levels, sigma, jnp.float32(full_strength),
+                        margin)
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2, 4))
+def _prepare_jit(image, levels, sigma, full_strength, margin):
+    return prepare_levels(image, levels, sigma, full_strength, margin)
+
+
+class ASMResult(eqx.Module):
+    """The outcome of an ASM search (batched leaves when vmapped).
+
+    - `pose`: the final `Similarity2D`; `b`: the final (constrained) shape parameters.
+    - `shape`: `(N, 2)` the final instance in the image, `pose.apply(model.from_params(b))`.
+    - `fitness`: its contour fitness on the full-resolution image.
+    - `history`: `(levels, n_iter)` the fitness after each iteration, coarsest level first,
+      on that level's image; NaN after a level stopped.
+    - `n_iter`: `(levels,)` iterations run on each level.
+    - `converged`: whether the finest level stopped because the mean movement fell below
+      `tol`.
+    """
+
+    pose: Similarity2D
+    b: Float[Array, " t"]
+    shape: Float[Array, "N 2"]
+    fitness: Float[Array, ""]
+    history: Float[Array, "L n"]
+    n_iter: Int[Array, " L"]
+    converged: Bool[Array, ""]
+
+
+def _safe_div(num, den):
+    ok = den > 0
+    return jnp.where(ok, num / jnp.where(ok, den, 1.0), 0.0)
+
+
+def _pose_update(pose: Similarity2D, X, dX, W, normals, weighting: str) -> Similarity2D:
+    u = pose.translation
+    if weighting == "none":  # eqs 2.7-2.10
+        du = jnp.mean(dX, axis=0)
+        a = X - u
+        r2 = jnp.sum(a * a, axis=-1)
+        e = dX - du
+        ds = jnp.mean(_safe_div(jnp.sum(e * a, axis=-1), r2))
+        ra = jnp.stack([-a[:, 1], a[:, 0]], axis=-1)
+        dtheta = jnp.mean(_safe_div(jnp.sum(e * ra, axis=-1), r2))
+        return Similarity2D(u + du, pose.scale * (1.0 + ds), pose.angle + dtheta)
+    if weighting == "weighted":  # eqs 6.8-6.12 in 2D
+        w_u = jnp.stack([W, W], axis=-1)
+    else:  # directional, eq 6.15
+        w_u = W[:, None] * jnp.abs(normals)
+    # Arun's solution (eqs 6.9-6.12) centres both point sets on their weighted centroids;
+    # eq 6.8's du is the shift between them.
+    centre = _safe_div(jnp.sum(w_u * X, axis=0), jnp.sum(w_u, axis=0))
+    centre = jnp.where(jnp.sum(w_u, axis=0) > 0, centre, u)
+    du = _safe_div(jnp.sum(w_u * dX, axis=0), jnp.sum(w_u, axis=0))
+    a = X - centre
+    c = X + dX - (centre + du)
+    if weighting == "weighted":
+        w_s = w_r = W
+    else:  # eqs 6.16-6.17
+        cos = _safe_div(jnp.abs(jnp.sum(normals * a, axis=-1)), jnp.linalg.norm(a, axis=-1))
+        w_s = W * jnp.minimum(cos, 1.0)
+        w_r = jnp.sqrt(jnp.maximum(W * W - w_s * w_s, 0.0))
+    ratio2 = _safe_div(jnp.sum(w_s * jnp.sum(c * c, axis=-1)), jnp.sum(w_s * jnp.sum(a * a, -1)))
+    ratio = jnp.where(ratio2 > 0, jnp.sqrt(ratio2), 1.0)
+    cross = jnp.sum(w_r * (a[:, 0] * c[:, 1] - a[:, 1] * c[:, 0]))
+    dot = jnp.sum(w_r * jnp.sum(a * c, axis=-1))
+    dtheta = jnp.where((cross != 0) | (dot != 0), jnp.arctan2(cross, dot), 0.0)
+    # X' = ratio dR (X - centre) + centre + du, with X = s R x + t
+    cs, sn = jnp.cos(dtheta), jnp.sin(dtheta)
+    off = u - centre
+    rotated = jnp.stack([cs * off[0] - sn * off[1], sn * off[0] + cs * off[1]])
+    return Similarity2D(centre + du + ratio * rotated, pose.scale * ratio, pose.angle + dtheta)
+
+
+def _landmark_weights(W, normals, angle, weighting: str):
+    """`(N, 2, 2)` weight matrices in the model frame."""
+    eye = jnp.eye(2, dtype=W.dtype)
+    if weighting == "weighted":
+        return W[:, None, None] * eye
+    d = W[:, None] * jnp.abs(normals)  # eq 6.18, image frame
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    rot = jnp.array([[c, -s], [s, c]])  # model -> image directions
+    # A quadratic form diag(d) on image-frame vectors v = R u is uᵀ Rᵀ diag(d) R u.
+    return jnp.einsum("ji,nj,jk->nik", rot, d, rot)
+
+
+def _shape_update(model, x, b, dx, W, normals, angle, opts: ASMOptions):
+    if opts.weighting == "none":
+        return model.residual_to_params(x, dx)
+    J = jax.jacfwd(model.from_params)(b)  # (N, 2, t)
+    Wm = _landmark_weights(W, normals, angle, opts.weighting)
+    WJ = jnp.einsum("nij,njt->nit", Wm, J)
+    A = jnp.einsum("nis,nit->st", J, WJ)
+    g = jnp.einsum("nit,ni->t", WJ, dx)
+    diag = jnp.diagonal(A)
+    if opts.shape_update == "diagonal":  # eq 6.14
+        return _safe_div(g, diag)
+    ridge = 1e-6 * jnp.mean(diag) + 1e-20
+    return jnp.linalg.solve(A + ridge * jnp.eye(A.shape[0], dtype=A.dtype), g)
+
+
+def _level_search(model, grey, edges, pose, b, opts: ASMOptions, tol):
+    offsets = profile_offsets(opts.n_samples, opts.spacing)
+    spacing = jnp.float32(opts.spacing)
+    min_strength = jnp.float32(opts.min_strength)
+    fit = compiled_fitness(opts.closed, opts.n_samples, float(opts.spacing), False, opts.parts)
+    sigma = jnp.float32(half_length(opts.n_samples, opts.spacing) / 2)
+    history0 = jnp.full((opts.n_iter,), jnp.nan, jnp.float32)
+
+    def body(state):
+        pose, b, it, _, history = state
+        x = model.from_params(b)
+        X = pose.apply(x)
+        normals = contour_normals(X, opts.closed, opts.parts)
+        ev = _strongest_edges(grey, X, normals, offsets, spacing, min_strength,
+                              polarity=opts.polarity)
+        new_pose = _pose_update(pose, X, ev.movement, ev.weight, normals, opts.weighting)
+        dx = new_pose.inverse().apply(X + ev.movement) - x
+        db = _shape_update(model, x, b, dx, ev.weight, normals, new_pose.angle, opts)
+        new_b = model.constrain(b + db)
+        new_X = new_pose.apply(model.from_params(new_b))
+        moved = jnp.mean(jnp.linalg.norm(new_X - X, axis=-1))
+        history = history.at[it].set(fit(edges, new_X, sigma, 1.0))
+        return new_pose, new_b, it + 1, moved, history
+
+    def cond(state):
+        _, _, it, moved, _ = state
+        return (it < opts.n_iter) & ~(moved <= tol)
+
+    init = (pose, b, jnp.int32(0), jnp.float32(jnp.inf), history0)
+    pose, b, it, moved, history = lax.while_loop(cond, body, init)
+    return pose, b, it, moved <= tol, history
+
+
+def _scaled(pose: Similarity2D, factor: float) -> Similarity2D:
+    return Similarity2D(pose.translation * factor, pose.scale * factor, pose.angle)
+
+
+def asm_search(
+    model: AbstractShapeModel,
+    image: ASMImage,
+    pose: Similarity2D,
+    b: Float[Array, " t"],
+    options: ASMOptions = ASMOptions(),
+) -> ASMResult:
+    """The ASM search as a pure function (no checks): `jit` it (`options` static, e.g. with
+    `equinox.filter_jit`) and `vmap` it over starting poses and parameters, or over
+    images. `asm` is the checked entry point; the module docstring gives the algorithm."""
+    pose = Similarity2D(
+        jnp.asarray(pose.translation, jnp.float32),
+        jnp.asarray(pose.scale, jnp.float32),
+        jnp.asarray(pose.angle, jnp.float32),
+    )
+    b = jnp.asarray(b, jnp.float32)
+    counts, done, histories = [], None, []
+    for level in reversed(range(image.levels)):
+        factor = 0.5**level
+        pose_l, b, it, done, history = _level_search(
+            model, image.grey[level], image.edges[level], _scaled(pose, factor), b, options,
+            jnp.float32(options.tol * factor),
+        )
+        pose = _scaled(pose_l, 1.0 / factor)
+        counts.append(it)
+        histories.append(history)
+    shape = pose.apply(model.from_params(b))
+    fit = compiled_fitness(options.closed, options.n_samples, float(options.spacing), False,
+                           options.parts)
+    sigma = jnp.float32(half_length(options.n_samples, options.spacing) / 2)
+    return ASMResult(pose, b, shape, fit(image.edges[0], shape, sigma, 1.0),
+                     jnp.stack(histories), jnp.stack(counts), done)
+
+
+_asm_search_jit = eqx.filter_jit(asm_search)
+
+
+def _check_model(model):
+    if not isinstance(model, AbstractShapeModel):
+        raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
+    if model.n_dims != 2:
+        raise ValueError(f"model: expected a 2D model for image search, got {model.n_dims}D")
+    return model
+
+
+def _check_pose(pose, batch: bool = False) -> Similarity2D:
+    if not isinstance(pose, Similarity2D):
+        raise ValueError(f"pose: expected a jaxshape.geometry.Similarity2D, got "
+                         f"{type(pose).__name__}")
+    for name in ("translation", "scale", "angle"):
+        leaf = as_float_array(getattr(pose, name), f"pose.{name}")
+        check_finite(leaf, f"pose.{name}")
+    want = 1 if batch else 0
+    if jnp.ndim(pose.translation) != want + 1 or jnp.shape(pose.translation)[-1] != 2:
+        raise ValueError(f"pose.translation: expected shape {'(P, 2)' if batch else '(2,)'}, "
+                         f"got {jnp.shape(pose.translation)}")
+    if not bool(jnp.all(jnp.asarray(pose.scale) > 0)):
+        raise ValueError(f"pose.scale: expected > 0, got {pose.scale}")
+    return pose
+
+
+def _check_b(model, b, batch_shape=()):
+    if b is None:
+        return jnp.zeros(batch_shape + (model.n_params,), jnp.float32)
+    b = as_float_array(b, "b")
+    check_finite(b, "b")
+    if b.shape != batch_shape + (model.n_params,):
+        raise ValueError(f"b: expected shape {batch_shape + (model.n_params,)} (the model has "
+                         f"{model.n_params} parameters), got {tuple(b.shape)}")
+    return jnp.asarray(b, jnp.float32)
+
+
+def _options(model, kwargs) -> ASMOptions:
+    opts = ASMOptions(**kwargs)
+    if opts.parts is not None:
+        check_parts(opts.parts, model.n_landmarks)
+    elif model.n_landmarks < (3 if opts.closed else 2):
+        raise ValueError(f"model: expected at least 3 landmarks for a contour, got "
+                         f"{model.n_landmarks}")
+    return opts
+
+
+def _image_for(image, levels, sigma, full_strength, opts: ASMOptions) -> ASMImage:
+    if isinstance(image, ASMImage):
+        return image
+    margin = max(24, margin_for(opts.n_samples, opts.spacing))
+    return prepare_image(image, levels=levels, sigma=sigma, full_strength=full_strength,
+                         margin=margin)
+
+
+def asm(
+    model: AbstractShapeModel,
+    image: ArrayIn | ASMImage,
+    pose: Similarity2D,
+    b: ArrayIn | None = None,
+    *,
+    levels: int = 1,
+    sigma: float = 1.0,
+    full_strength: float = 0.25,
+    **options,
+) -> ASMResult:
+    """Active Shape Model search of `model` in `image` from `pose` (and `b`, default 0).
+
+    The algorithm is in the module docstring (Heap 1998, §2.2.3, eqs 2.7-2.12; §3.5, eq 3.10
+    through the model's `residual_to_params`; §4.5, the model's `constrain` after every
+    iteration; §6.3.2, weighted and directional updates). One compiled call for the whole
+    search, every level and iteration; it compiles once per model type and size, image size
+    and options.
+
+    **Arguments:**
+    - `model`: a 2D shape model (PDM, HybridPDM, HPDM, PolynomialPDM, ...).
+    - `image`: `(H, W)` grey image (intensities nominally in [0, 1]), or an `ASMImage` from
+      `prepare_image` (then `levels`, `sigma`, `full_strength` are its own).
+    - `pose`: the starting `Similarity2D` (model frame -> image).
+    - `b`: starting shape parameters `(t,)`.
+    - `levels`, `sigma`, `full_strength`: the pyramid and its smoothing (`prepare_image`).
+    - `**options`: the fields of `ASMOptions` (`n_iter=20`, `n_samples=21`, `spacing=1.0`,
+      `weighting="none"`, `shape_update="exact"`, `polarity=0`, `closed=True`, `parts=None`,
+      `tol=0.01`, `min_strength=0.0`).
+
+    **Returns:** an `ASMResult`.
+    """
+    model = _check_model(model)
+    opts = _options(model, options)
+    prepared = _image_for(image, levels, sigma, full_strength, opts)
+    pose = _check_pose(pose)
+    b = _check_b(model, b)
+    return _asm_search_jit(model, prepared, pose, b, opts)
+
+
+class ASMTrack(eqx.Module):
+    """ASM tracking over a sequence: one `ASMResult` field per frame (leading axis `T`):
+    `pose`, `b`, `shape` `(T, N, 2)`, `fitness` `(T,)`, `n_iter` `(T, levels)`, `converged`."""
+
+    pose: Similarity2D
+    b: Float[Array, "T t"]
+    shape: Float[Array, "T N 2"]
+    fitness: Float[Array, " T"]
+    n_iter: Int[Array, "T L"]
+    converged: Bool[Array, " T"]
+
+
+def track_frames(model, frames, pose, b, opts: ASMOptions, levels: int, sigma: float,
+                 full_strength, margin: int) -> ASMTrack:
+    """`asm_track` without the checks: pure, jit-able (everything but arrays static)."""
+
+    def step(carry, frame):
+        pose, b = carry
+        prepared = prepare_levels(frame, levels, sigma, full_strength, margin)
+        r = asm_search(model, prepared, pose, b, opts)
+        return (r.pose, r.b), (r.pose, r.b, r.shape, r.fitness, r.n_iter, r.converged)
+
+    _, out = lax.scan(step, (pose, b), frames)
+    return ASMTrack(*out)
+
+
+_track_jit = eqx.filter_jit(track_frames)
+
+
+def asm_track(
+    model: AbstractShapeModel,
+    frames: ArrayIn,
+    pose: Similarity2D,
+    b: ArrayIn | None = None,
+    *,
+    levels: int = 1,
+    sigma: float = 1.0,
+    full_strength: float = 0.25,
+    **options,
+) -> ASMTrack:
+    """Track with ASM over a sequence (Heap 1998, §2.2.3: "initialising the model in an image
+    frame at the final rest position from the previous frame"): frame `k`'s search starts
+    from frame `k-1`'s result, the first from `pose`, `b`. The whole sequence is one
+    `lax.scan` in one compiled call, each frame's pyramid and edge image built inside it.
+
+    **Arguments:** `frames` `(T, H, W)` grey frames; the rest as `asm`.
+
+    **Returns:** an `ASMTrack`.
+    """
+    model = _check_model(model)
+    opts = _options(model, options)
+    frames = as_float_array(frames, "frames")
+    if frames.ndim != 3 or frames.shape[0] < 1 or min(frames.shape[1:]) < 1:
+        raise ValueError(f"frames: expected a (T, H, W) stack of grey frames with T >= 1, got "
+                         f"shape {tuple(frames.shape)}")
+    check_finite(frames, "frames")
+    levels = check_positive_int(levels, "levels")
+    sigma = check_positive_float(sigma, "sigma", allow_zero=True)
+    full_strength = check_positive_float(full_strength, "full_strength")
+    pose = _check_pose(pose)
+    b = _check_b(model, b)
+    margin = max(24, margin_for(opts.n_samples, opts.spacing))
+    return _track_jit(model, jnp.asarray(frames, jnp.float32), pose, b, opts, levels, sigma,
+                      jnp.float32(full_strength), margin)

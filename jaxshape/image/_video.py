@@ -11,10 +11,8 @@ here by hand because OpenCV's writer needs a file name, not an open file).
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
-import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
@@ -22,6 +20,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
+from .._atomic import atomic_path
 from .._validation import ArrayIn, check_positive_float, check_positive_int
 from ._silhouette import Silhouettes, extract_silhouettes
 
@@ -263,32 +262,6 @@ def _annotated(frames, contours, landmarks, closed, silhouettes):
         yield annotate(frame, c, lm, closed=closed)
 
 
-@contextlib.contextmanager
-def _atomic_path(path: Path, suffix: str):
-    """A temporary path beside `path`, renamed onto it when the block succeeds."""
-    directory = path.resolve().parent
-    if not directory.is_dir():
-        raise FileNotFoundError(f"{path}: cannot write, folder {directory} does not exist")
-    if path.is_dir():
-        raise IsADirectoryError(f"{path}: cannot write, it is a folder")
-    try:
-        mode = os.stat(path).st_mode & 0o777  # a replaced file keeps its permissions
-    except FileNotFoundError:
-        umask = os.umask(0o022)  # reading the umask means setting it: restore at once
-        os.umask(umask)
-        mode = 0o666 & ~umask
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=directory)
-    os.close(fd)
-    try:
-        yield tmp
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def write_video(
     path: str | os.PathLike,
     frames: Iterable,
@@ -330,7 +303,7 @@ def write_video(
         raise ValueError(f"fourcc: expected a four-character code such as 'MJPG', got {fourcc!r}")
     fps = check_positive_float(fps, "fps")
     total = len(frames) if hasattr(frames, "__len__") else None
-    with _atomic_path(path, ext or ".avi") as tmp:
+    with atomic_path(path, ext or ".avi") as tmp:
         writer, size, n = None, None, 0
         try:
             for img in tqdm(_annotated(frames, contours, landmarks, closed, silhouettes),
@@ -396,7 +369,7 @@ def write_images(
         if not ok:
             raise ValueError(f"pattern: OpenCV cannot encode {ext} images")
         target = folder / pattern.format(i)
-        with _atomic_path(target, ext) as tmp:
+        with atomic_path(target, ext) as tmp:
             with open(tmp, "wb") as f:
                 f.write(buf.tobytes())
                 f.flush()

@@ -3,9 +3,10 @@
 `import jaxshape.io` needs only numpy; JAX and equinox load when a model is saved or loaded.
 """
 
+from .._atomic import atomic_path as atomic_path
+from .._atomic import atomic_write as atomic_write
 from ._asf import AsfShape as AsfShape
 from ._asf import read_asf as read_asf
-from ._atomic import atomic_write as atomic_write
 from ._imm import ImmHands as ImmHands
 from ._imm import default_data_dir as default_data_dir
 from ._imm import load_imm_hands as load_imm_hands

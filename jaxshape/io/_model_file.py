@@ -33,7 +33,7 @@ import zipfile
 
 import numpy as np
 
-from ._atomic import atomic_write
+from .._atomic import atomic_write
 
 FORMAT = "jaxshape-model"
 FORMAT_VERSION = 1

@@ -22,7 +22,7 @@ import os
 import numpy as np
 from jaxtyping import Float
 
-from ._atomic import atomic_write
+from .._atomic import atomic_write
 from ._text import malformed, read_lines
 
 

@@ -1,6 +1,10 @@
 """Small helpers shared by the test modules."""
 
+import json
 import math
+import os
+import subprocess
+import sys
 
 
 def all_finite(obj) -> bool:
@@ -12,3 +16,29 @@ def all_finite(obj) -> bool:
     if isinstance(obj, float):
         return math.isfinite(obj)
     return True
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def run_quick(script, tmp_path, timeout=400):
+    """Run `benchmarks/<script> --quick` with JSON and PNG output into `tmp_path`; check it
+    ends with its outcome line, writes finite JSON holding that outcome and a PNG; return
+    `(json payload, png path)`."""
+    j, p = tmp_path / "out.json", tmp_path / "out.png"
+    out = subprocess.run(
+        [sys.executable, os.path.join("benchmarks", script), "--quick", "--json", str(j),
+         "--plot", str(p)], capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert lines[-1].startswith("wrote ")
+    outcome = lines[-2]
+    assert outcome.startswith("outcome:")
+    result = json.loads(j.read_text())
+    assert result["outcome"] == outcome
+    assert result["params"]["quick"] is True
+    assert all_finite(result)
+    assert all(isinstance(v, bool) for v in result["held"].values())
+    assert p.read_bytes()[:8] == PNG
+    return result, p

@@ -1,35 +1,9 @@
 """The automatic-hand reproduction scripts (Figs 4.2 and 4.24) in quick mode: each prints a
 table ending in an outcome line, writes finite JSON holding that outcome, and PNGs."""
 
-import json
-import os
-import subprocess
-import sys
 
 import numpy as np
-from _helpers import all_finite
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PNG = b"\x89PNG\r\n\x1a\n"
-
-
-def run_quick(script, tmp_path):
-    j, p = tmp_path / "out.json", tmp_path / "out.png"
-    out = subprocess.run(
-        [sys.executable, os.path.join("benchmarks", script), "--quick", "--json", str(j),
-         "--plot", str(p)], capture_output=True, text=True, cwd=ROOT, timeout=400)
-    assert out.returncode == 0, out.stderr
-    lines = out.stdout.strip().splitlines()
-    assert lines[-1].startswith("wrote ")
-    outcome = lines[-2]
-    assert outcome.startswith("outcome:")
-    result = json.loads(j.read_text())
-    assert result["outcome"] == outcome
-    assert result["params"]["quick"] is True
-    assert all_finite(result)
-    assert all(isinstance(v, bool) for v in result["held"].values())
-    assert p.read_bytes()[:8] == PNG
-    return result, p
+from _helpers import PNG, run_quick
 
 
 def test_fig4_2_quick(tmp_path):

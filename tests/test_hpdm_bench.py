@@ -8,33 +8,12 @@ import sys
 
 import numpy as np
 import pytest
-from _helpers import all_finite
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def run_quick(script, tmp_path):
-    j, p = tmp_path / "out.json", tmp_path / "out.png"
-    out = subprocess.run(
-        [sys.executable, os.path.join("benchmarks", script), "--quick", "--json", str(j),
-         "--plot", str(p)], capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert out.returncode == 0, out.stderr
-    lines = out.stdout.strip().splitlines()
-    assert lines[-1].startswith("wrote ")
-    outcome = lines[-2]
-    assert outcome.startswith("outcome:")
-    result = json.loads(j.read_text())
-    assert result["outcome"] == outcome
-    assert result["params"]["quick"] is True
-    assert all_finite(result)
-    assert all(isinstance(v, bool) for v in result["held"].values())
-    assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    return result
+from _helpers import ROOT, all_finite, run_quick
 
 
 @pytest.mark.parametrize("script", ["fig4_12.py", "fig4_13.py", "fig4_14.py", "fig4_15.py"])
 def test_chapter4_benchmark_quick(tmp_path, script):
-    result = run_quick(script, tmp_path)
+    result, _ = run_quick(script, tmp_path)
     params = result["params"]
     if script == "fig4_12.py":
         acc = np.asarray(result["accuracy_percent"]["all"])

@@ -114,7 +114,7 @@ def _run_method(spec, model, frames, scene_of, starts, closed, parts, unit, leve
             return out, n
 
         args = (model, frames, np.asarray(scene_of), starts, b0)
-    timing = _common.time_call(call, *args, repeats=3)
+    timing = _common.time_call(call, *args, repeats=1)
     shapes, iters = call(*args)
     return np.asarray(shapes) * unit, np.asarray(iters), timing
 

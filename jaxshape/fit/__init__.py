@@ -12,6 +12,7 @@ from ._asm import ASMOptions as ASMOptions
 from ._asm import ASMResult as ASMResult
 from ._asm import ASMTrack as ASMTrack
 from ._asm import asm as asm
+from ._asm import asm_iteration as asm_iteration
 from ._asm import asm_search as asm_search
 from ._asm import asm_track as asm_track
 from ._asm import prepare_image as prepare_image

@@ -282,27 +282,41 @@ def _shape_update(model, x, b, dx, W, normals, angle, opts: ASMOptions):
     return jnp.linalg.solve(A + ridge * jnp.eye(A.shape[0], dtype=A.dtype), g)
 
 
+def asm_iteration(
+    model: AbstractShapeModel,
+    grey: PackedImage,
+    pose: Similarity2D,
+    b: Float[Array, " t"],
+    options: ASMOptions = ASMOptions(),
+) -> tuple[Similarity2D, Float[Array, " t"], Float[Array, "N 2"], Float[Array, ""]]:
+    """One ASM iteration (steps 1-5 of the module docstring) on one pyramid level's smoothed
+    grey image (`ASMImage.grey[level]`), for one shape: pure, no checks; `vmap` it over a
+    population (the hybrid tracker of §5.5 does). Returns the new pose, the new
+    (constrained) `b`, the new instance in the image `(N, 2)`, and the landmarks' mean
+    movement in px."""
+    x = model.from_params(b)
+    X = pose.apply(x)
+    normals = contour_normals(X, options.closed, options.parts)
+    ev = _strongest_edges(grey, X, normals, profile_offsets(options.n_samples, options.spacing),
+                          jnp.float32(options.spacing), jnp.float32(options.min_strength),
+                          polarity=options.polarity)
+    new_pose = _pose_update(pose, X, ev.movement, ev.weight, normals, options.weighting)
+    dx = new_pose.inverse().apply(X + ev.movement) - x
+    db = _shape_update(model, x, b, dx, ev.weight, normals, new_pose.angle, options)
+    new_b = model.constrain(b + db)
+    new_X = new_pose.apply(model.from_params(new_b))
+    moved = jnp.mean(jnp.linalg.norm(new_X - X, axis=-1))
+    return new_pose, new_b, new_X, moved
+
+
 def _level_search(model, grey, edges, pose, b, opts: ASMOptions, tol):
-    offsets = profile_offsets(opts.n_samples, opts.spacing)
-    spacing = jnp.float32(opts.spacing)
-    min_strength = jnp.float32(opts.min_strength)
     fit = compiled_fitness(opts.closed, opts.n_samples, float(opts.spacing), False, opts.parts)
     sigma = jnp.float32(half_length(opts.n_samples, opts.spacing) / 2)
     history0 = jnp.full((opts.n_iter,), jnp.nan, jnp.float32)
 
     def body(state):
         pose, b, it, _, history = state
-        x = model.from_params(b)
-        X = pose.apply(x)
-        normals = contour_normals(X, opts.closed, opts.parts)
-        ev = _strongest_edges(grey, X, normals, offsets, spacing, min_strength,
-                              polarity=opts.polarity)
-        new_pose = _pose_update(pose, X, ev.movement, ev.weight, normals, opts.weighting)
-        dx = new_pose.inverse().apply(X + ev.movement) - x
-        db = _shape_update(model, x, b, dx, ev.weight, normals, new_pose.angle, opts)
-        new_b = model.constrain(b + db)
-        new_X = new_pose.apply(model.from_params(new_b))
-        moved = jnp.mean(jnp.linalg.norm(new_X - X, axis=-1))
+        new_pose, new_b, new_X, moved = asm_iteration(model, grey, pose, b, opts)
         history = history.at[it].set(fit(edges, new_X, sigma, 1.0))
         return new_pose, new_b, it + 1, moved, history
 

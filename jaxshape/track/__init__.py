@@ -1,0 +1,33 @@
+"""Layer 2: learned shape dynamics and stochastic tracking (Heap 1998, §2.2.4, Chapter 5).
+
+- particles: `Particles` (state vectors `(t_x, t_y, log s, θ, b)`, the previous state, the
+  HPDM patch), `state_vector`, `pose_of`, `shapes_of`; `AbstractDynamics`, the propagation
+  function's protocol.
+- dynamics: `FokkerPlanck` (eq 2.13 as a learned or untrained second-order ARP),
+  `MarkovDynamics` (patch-to-patch transitions, eqs 5.1-5.4, with soft membership, per-patch
+  drift and Baum-Welch refinement from §5.6), `transition_matrix`, `cumulative_matrix`,
+  `baum_welch`, `patch_emissions`, `conditional_samples` (Fig 5.4), `state_sequence`.
+"""
+
+from ._state import POSE_DIM as POSE_DIM
+from ._state import AbstractDynamics as AbstractDynamics
+from ._state import Particles as Particles
+from ._state import particles as particles
+from ._state import pose_of as pose_of
+from ._state import shapes_of as shapes_of
+from ._state import state_vector as state_vector
+
+# --- dynamics (Fokker-Planck, Markov, Baum-Welch) ---
+# isort: split
+from ._fokker_planck import FokkerPlanck as FokkerPlanck
+from ._hmm import baum_welch as baum_welch
+from ._markov import MarkovDynamics as MarkovDynamics
+from ._markov import conditional_samples as conditional_samples
+from ._markov import cumulative_matrix as cumulative_matrix
+from ._markov import patch_emissions as patch_emissions
+from ._markov import transition_matrix as transition_matrix
+from ._sequences import state_sequence as state_sequence
+
+# --- CONDENSATION (resampling, tracker) ---
+
+# --- hybrid tracker ---

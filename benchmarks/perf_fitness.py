@@ -249,6 +249,59 @@ def measure_asm(key, n_modes: int = 16) -> dict:
         # The model and image are arguments (not baked-in constants); the pose and b too.
         call = eqx.filter_jit(functools.partial(fit.asm_search, options=opts))
         out[label] = _common.time_call(call, pdm, prepared, start, b0, repeats=9, inner=200)
+    out["kernels_per_iteration"] = _kernels_per_iteration(pdm, prepared, start, b0)
+    out["parts_per_iteration_s"] = _asm_parts(pdm, prepared, start)
+    return out
+
+
+def _kernels_per_iteration(pdm, prepared, start, b0) -> int:
+    """Fused kernels in the optimised HLO of the ASM loop body (each one is a separate
+    launch on the CPU runtime, whose fixed cost dominates a single-shape search)."""
+    from jaxshape import fit
+
+    leaves, tdef = jax.tree.flatten((pdm, prepared, start, b0))
+    opts = fit.ASMOptions(n_iter=20, tol=0.0)
+
+    def g(*leaves):
+        m, p, s, b = jax.tree.unflatten(tdef, leaves)
+        return fit.asm_search(m, p, s, b, opts).history
+
+    text = jax.jit(g).lower(*leaves).compile().as_text()
+    bodies = [c for c in text.split("\n\n") if "while/body" in c and "ROOT %tuple" in c]
+    return max((c.count(" fusion(") + c.count(" dot(") for c in bodies), default=0)
+
+
+def _asm_parts(pdm, prepared, start) -> dict:
+    """Per-iteration cost of the pieces of an ASM iteration, each run 20 times in one
+    compiled `fori_loop` (so dispatch is amortised, as inside the search)."""
+    from jax import lax
+
+    from jaxshape.geometry import contour_normals
+    from jaxshape.image._evidence import _strongest_edges
+    from jaxshape.image._fitness import compiled_fitness
+    from jaxshape.image._profiles import profile_offsets
+
+    grey, edges = prepared.grey[0], prepared.edges[0]
+    offsets = profile_offsets(N_SAMPLES, 1.0)
+    fit_fn = compiled_fitness(True, N_SAMPLES, 1.0, False, None)
+    X0 = start.apply(pdm.mean)
+    parts = {
+        "empty loop": lambda X: jnp.zeros_like(X),
+        "normals": lambda X: contour_normals(X, True, None),
+        "evidence (normals, profiles, strongest edge)": lambda X: _strongest_edges(
+            grey, X, contour_normals(X, True, None), offsets, jnp.float32(1.0),
+            jnp.float32(0.0), polarity=0).movement,
+        "fitness of the iteration's instance (history)": lambda X: jnp.broadcast_to(
+            fit_fn(edges, X, jnp.float32(5.0), 1.0), X.shape),
+        "shape: project, constrain, instance": lambda X: pdm.from_params(
+            pdm.constrain(pdm.to_params(X))),
+    }
+    out = {}
+    for name, step in parts.items():
+        def loop(X, step=step):
+            return lax.fori_loop(0, 20, lambda i, X: X + 1e-3 * step(X), X)
+
+        out[name] = _common.time_call(jax.jit(loop), X0, repeats=7, inner=50)["median_s"] / 20
     return out
 
 
@@ -322,6 +375,10 @@ def main():
           f"{1e6 * asm_t['one_iteration']['median_s']:.0f} µs; a whole 20-iteration search in "
           f"one compiled call {1e3 * asm_t['search_20_iterations']['median_s']:.3f} ms "
           f"(goal <= 0.5 ms)")
+    print(f"  {asm_t['kernels_per_iteration']} fused kernels per iteration of the compiled "
+          f"loop; per-iteration cost of its pieces (each in a 20-step compiled loop):")
+    for name, t in asm_t["parts_per_iteration_s"].items():
+        print(f"    {name}: {1e6 * t:.1f} µs")
 
     t10 = here["sizes"].get("10000")
     if t10 is not None:

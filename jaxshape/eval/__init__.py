@@ -1,4 +1,4 @@
-"""Layer 3: model evaluation: accuracy, specificity, variance captured."""
+"""Layer 3: model evaluation: accuracy, specificity, variance captured, tracking errors."""
 
 from ._metrics import Accuracy as Accuracy
 from ._metrics import Specificity as Specificity
@@ -13,3 +13,7 @@ from ._metrics import variance_captured as variance_captured
 from ._nearest import nearest_neighbours as nearest_neighbours
 from ._select_k import PatchChoice as PatchChoice
 from ._select_k import select_patches as select_patches
+from ._tracking import contour_distance as contour_distance
+from ._tracking import point_to_polyline as point_to_polyline
+from ._tracking import recovery_frames as recovery_frames
+from ._tracking import tracked_fraction as tracked_fraction

@@ -3,10 +3,16 @@
 - particles: `Particles` (state vectors `(t_x, t_y, log s, θ, b)`, the previous state, the
   HPDM patch), `state_vector`, `pose_of`, `shapes_of`; `AbstractDynamics`, the propagation
   function's protocol.
+- CONDENSATION: `Condensation` (factored sampling, propagation, constraint, fitness, an
+  optional refiner; `init`, `step`, `run` over a sequence in one `lax.scan`), its
+  `FrameEstimate` / `CondensationTrack`; log-space resampling (`multinomial`, `systematic`,
+  `stratified`, `RESAMPLERS`), `normalise`, `effective_sample_size`.
 - dynamics: `FokkerPlanck` (eq 2.13 as a learned or untrained second-order ARP),
   `MarkovDynamics` (patch-to-patch transitions, eqs 5.1-5.4, with soft membership, per-patch
   drift and Baum-Welch refinement from §5.6), `transition_matrix`, `cumulative_matrix`,
   `baum_welch`, `patch_emissions`, `conditional_samples` (Fig 5.4), `state_sequence`.
+- hybrid tracker (§5.5): `ASMRefiner` (a fixed ASM budget per frame shared in proportion to
+  fitness, `allocate`), `hybrid_tracker` (CONDENSATION with that refiner).
 """
 
 from ._state import POSE_DIM as POSE_DIM
@@ -29,5 +35,19 @@ from ._markov import transition_matrix as transition_matrix
 from ._sequences import state_sequence as state_sequence
 
 # --- CONDENSATION (resampling, tracker) ---
+# isort: split
+from ._condensation import Condensation as Condensation
+from ._condensation import CondensationTrack as CondensationTrack
+from ._condensation import FrameEstimate as FrameEstimate
+from ._resample import RESAMPLERS as RESAMPLERS
+from ._resample import effective_sample_size as effective_sample_size
+from ._resample import multinomial as multinomial
+from ._resample import normalise as normalise
+from ._resample import stratified as stratified
+from ._resample import systematic as systematic
 
 # --- hybrid tracker ---
+# isort: split
+from ._hybrid import ASMRefiner as ASMRefiner
+from ._hybrid import allocate as allocate
+from ._hybrid import hybrid_tracker as hybrid_tracker

@@ -1,0 +1,207 @@
+"""Fig 5.8 (Heap 1998, §5.5, Figs 5.7-5.8): the hybrid tracker (50 particles, 50 ASM cycles
+shared per frame in proportion to fitness) against CONDENSATION with 150 particles and ASM
+with re-initialisation, on typical hand movement at moderate speed and at 8x speed (every
+eighth frame).
+
+Set-up (`_hand_tracking`): the fig5_5 HPDM and Markov dynamics, trained on one rendered
+sequence; the test is a continuous gesture walk from another key (`kind="typical"`), the 8x
+version being frames 0, 8, 16, ... of the same script. Both stochastic trackers use the
+Markov dynamics and the same likelihood; every tracker starts from the first frame's truth.
+ASM re-initialisation (the thesis's "very slow failure recovery mechanism ... for the purpose
+of illustration only"): when a frame's fitness falls below `FITNESS_FAIL`, 2,000 random
+states around the last pose (shape parameters drawn from the training shapes) are scored and
+ASM is run from the best 8; the best result is kept and counted as a re-initialisation.
+
+Reported per tracker and speed: failures (frames with contour error above the threshold, and
+how many separate failure episodes), the median error, re-initialisations (ASM), and the
+time per frame (a second, warm run of the whole sequence); the hybrid's time over
+CONDENSATION's. The thesis: the hybrid beats CONDENSATION and runs ~1.5x faster; at 8x speed
+ASM needs re-initialising every few frames while the hybrid fails at most once and
+recovers by itself.
+
+Usage: python benchmarks/fig5_8.py [--quick] [--json PATH] [--plot PATH] [--seed S]
+"""
+
+from __future__ import annotations
+
+import time
+
+import _common
+import _hand_tracking as H
+import fig5_5
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxshape import fit, image, track
+
+THRESHOLD_PX = fig5_5.THRESHOLD_PX
+FITNESS_FAIL = 0.6
+N_RECOVERY = 2000
+N_RECOVERY_STARTS = 8
+
+
+def sizes(quick: bool) -> dict:
+    if quick:
+        return {"n_train": 300, "n_moderate": 40, "n_fast": 12, "hybrid": (24, 24),
+                "condensation": 48}
+    return {"n_train": 1200, "n_moderate": 400, "n_fast": 60, "hybrid": (50, 50),
+            "condensation": 150}
+
+
+def episodes(bad: np.ndarray) -> int:
+    return int(np.sum(bad & ~np.concatenate([[False], bad[:-1]])))
+
+
+class ASMWithRecovery:
+    """ASM frame to frame, re-initialised by a slow global search when fitness drops."""
+
+    def __init__(self, hpdm, b_train, key):
+        self.hpdm = hpdm
+        self.b_train = jnp.asarray(b_train, jnp.float32)
+        self.key = key
+        opts = fit.ASMOptions(closed=False)
+        self.opts = opts
+        self.search = jax.jit(jax.vmap(
+            lambda s, img: _search(hpdm, img, s, opts), in_axes=(0, None)))
+        self.one = jax.jit(lambda s, img: _search(hpdm, img, s, opts))
+        self.score = jax.jit(lambda s, edges: image.fitness(
+            edges, track.shapes_of(hpdm, s), closed=False))
+
+    def run(self, frames, s0):
+        s = jnp.asarray(s0, jnp.float32)
+        shapes, fitness, reinit = [], [], []
+        key = self.key
+        for frame in frames:
+            img = fit.prepare_image(frame)
+            s, f = self.one(s, img)
+            re = False
+            if float(f) < FITNESS_FAIL:
+                key, sub = jax.random.split(key)
+                s, f = self.recover(sub, s, img)
+                re = True
+            shapes.append(np.asarray(track.shapes_of(self.hpdm, s[None])[0]))
+            fitness.append(float(f))
+            reinit.append(re)
+        return np.stack(shapes), np.array(fitness), np.array(reinit)
+
+    def recover(self, key, s, img):
+        k1, k2, k3 = jax.random.split(key, 3)
+        n = N_RECOVERY
+        idx = jax.random.randint(k1, (n,), 0, self.b_train.shape[0])
+        pose = s[:4] + jnp.array([40.0, 40.0, 0.1, 0.3]) * jax.random.uniform(
+            k2, (n, 4), minval=-1.0, maxval=1.0)
+        cand = jnp.concatenate([pose, self.b_train[idx]], axis=1)
+        f = self.score(cand, img.edges[0])
+        best = cand[jnp.argsort(-f)[:N_RECOVERY_STARTS]]
+        s_new, f_new = self.search(best, img)
+        i = int(jnp.argmax(f_new))
+        return s_new[i], f_new[i]
+
+
+def _search(hpdm, img, s, opts):
+    r = fit.asm_search(hpdm, img, track.pose_of(s), s[track.POSE_DIM:], opts)
+    return track.state_vector(r.pose, r.b), r.fitness
+
+
+def run_stochastic(trk, key, frames, init):
+    res = trk.run(key, frames, init)  # compile + run
+    jax.block_until_ready(res.modal_shape)
+    t0 = time.perf_counter()
+    res = trk.run(key, frames, init)
+    jax.block_until_ready(res.modal_shape)
+    return res, (time.perf_counter() - t0) / frames.shape[0]
+
+
+def experiment(key, sz):
+    k_train, k_test, k_h, k_c, k_a = jax.random.split(key, 5)
+    tr = H.train(k_train, sz["n_train"])
+    hpdm = tr["hpdm"]
+    markov = track.MarkovDynamics.fit(hpdm, tr["b_sequences"], pose_sd=fig5_5.POSE_SD)
+    n_h, budget = sz["hybrid"]
+    hybrid = track.hybrid_tracker(hpdm, markov, n_particles=n_h, budget=budget, closed=False,
+                                  **fig5_5.LIKELIHOOD)
+    cond = fig5_5.condensation(hpdm, markov, sz["condensation"])
+    out = {"train": tr, "speeds": {}}
+    for speed, n, step in (("moderate", sz["n_moderate"], 1), ("8x", sz["n_fast"], 8)):
+        te = H.test_sequence(k_test, n, kind="typical", step=step)
+        s_true = H.true_states(hpdm, te["silhouettes"])
+        frames = jnp.asarray(te["frames"])
+        res = {}
+        r, spf = run_stochastic(hybrid, k_h, frames, H.initial_population(hpdm, s_true[0], n_h))
+        res["hybrid"] = {"shapes": np.asarray(r.modal_shape),
+                         "fitness": np.asarray(r.modal_fitness), "s_per_frame": spf}
+        r, spf = run_stochastic(cond, k_c, frames,
+                                H.initial_population(hpdm, s_true[0], sz["condensation"]))
+        res["CONDENSATION"] = {"shapes": np.asarray(r.modal_shape),
+                               "fitness": np.asarray(r.modal_fitness), "s_per_frame": spf}
+        asm = ASMWithRecovery(hpdm, tr["b"], k_a)
+        asm.run(te["frames"][:2], s_true[0])  # compile
+        t0 = time.perf_counter()
+        shapes, fitness, reinit = asm.run(te["frames"], s_true[0])
+        res["ASM + re-init"] = {"shapes": shapes, "fitness": fitness, "reinit": reinit,
+                                "s_per_frame": (time.perf_counter() - t0) / n}
+        for v in res.values():
+            v["errors"] = H.errors(v["shapes"], te["seq"])
+        out["speeds"][speed] = {"results": res, "n_frames": n, "step": step}
+    return out
+
+
+def plot(path, ex):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+    for ax, (speed, sp) in zip(axes, ex["speeds"].items()):
+        for name, r in sp["results"].items():
+            ax.plot(r["errors"], label=name, lw=1)
+            if "reinit" in r:
+                ax.plot(np.flatnonzero(r["reinit"]), r["errors"][r["reinit"]], "kx", ms=4,
+                        label="ASM re-initialised")
+        ax.axhline(THRESHOLD_PX, color="k", ls="--", lw=0.8, label="threshold")
+        ax.set_title(f"{speed} speed", fontsize=9)
+        ax.set_xlabel("frame")
+        ax.set_ylabel("contour error (px)")
+        ax.set_ylim(0, 20)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Fig 5.8: hybrid against CONDENSATION and ASM", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main():
+    args = _common.parser(__doc__.splitlines()[0]).parse_args()
+    sz = sizes(args.quick)
+    t0 = time.perf_counter()
+    ex = experiment(jax.random.key(args.seed), sz)
+    rows, payload = [], {"sizes": sz, "threshold_px": THRESHOLD_PX,
+                         "fitness_fail": FITNESS_FAIL, "speeds": {}}
+    for speed, sp in ex["speeds"].items():
+        res = {}
+        for name, r in sp["results"].items():
+            bad = ~(np.isfinite(r["errors"]) & (r["errors"] <= THRESHOLD_PX))
+            res[name] = {"failed_frames": int(bad.sum()), "failure_episodes": episodes(bad),
+                         "median_error_px": float(np.nanmedian(r["errors"])),
+                         "reinitialisations": int(np.sum(r.get("reinit", [0]))),
+                         "ms_per_frame": 1e3 * r["s_per_frame"],
+                         "error_px": [float(e) for e in r["errors"]]}
+            rows.append([speed, name, f"{bad.sum()}/{sp['n_frames']}", episodes(bad),
+                         f"{res[name]['median_error_px']:.2f}",
+                         res[name]["reinitialisations"], f"{1e3 * r['s_per_frame']:.1f}"])
+        ratio = res["hybrid"]["ms_per_frame"] / res["CONDENSATION"]["ms_per_frame"]
+        payload["speeds"][speed] = {"results": res, "hybrid_over_condensation_time": ratio}
+        rows.append([speed, "hybrid / CONDENSATION time", f"{ratio:.2f}", "", "", "", ""])
+    print(_common.table(rows, ["speed", "tracker", "failed frames", "failure episodes",
+                               "median err px", "re-inits", "ms / frame"]))
+    payload.update({"seconds_total": time.perf_counter() - t0, "machine": _common.machine()})
+    _common.write_json(args.json, payload)
+    if args.plot:
+        plot(args.plot, ex)
+
+
+if __name__ == "__main__":
+    main()

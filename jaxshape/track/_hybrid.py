@@ -1,0 +1,132 @@
+r"""The hybrid stochastic + deterministic tracker (Heap 1998, §5.5, Fig 5.7).
+
+After CONDENSATION's propagation step every new candidate shape is refined by a few ASM
+iterations (`jaxshape.fit.asm_iteration`), "the number of iterations applied to each shape
+proportional to its fitness ... a fixed number of iterations shared out in order to keep the
+tracker running at a steady rate" (the thesis: 50 cycles over 50 particles per frame). The
+population is then reweighted by the refined shapes' fitness.
+
+`ASMRefiner` is that step, plugged into `Condensation` as its `refiner`:
+
+- **Allocation.** With fitness `f_i >= 0` and a budget `B`, particle `i`'s quota is
+  `q_i = B f_i / Σ_j f_j`; it gets `⌊q_i⌋` iterations, and the `B - Σ⌊q_i⌋` left over go one
+  each to the largest remainders `q_i - ⌊q_i⌋` (the largest-remainder method; ties to the
+  lower index), so exactly `B` iterations are given out. A particle is given at most
+  `max_per_particle`; what a cap cuts off is not passed on (documented loss, so the cost per
+  frame never exceeds `B`). All-zero fitness shares the budget equally.
+- **Vectorised execution.** All particles iterate together in one `lax.while_loop` of
+  `max_i n_i` rounds; round `r` updates the particles with `n_i > r` and leaves the rest as
+  they were (a masked fixed-shape loop), so the work is `P x max_i n_i` iterations' worth of
+  arithmetic for `B` useful ones. With the thesis's 50/50, `max_i n_i` is a few.
+- The refined state replaces the particle's `s` (its `s_prev`, the previous frame, is kept);
+  an HPDM particle's patch becomes the nearest patch of its refined shape.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Float, Int
+
+from .._validation import check_positive_int
+from ..fit import ASMOptions, asm_iteration
+from ._state import POSE_DIM, Particles, pose_of, state_vector
+
+
+def allocate(fitness: Float[Array, " P"], budget: int, max_per_particle: int) -> Int[Array, " P"]:
+    """ASM iterations per particle: `budget` shared in proportion to `fitness` by the
+    largest-remainder method, each capped at `max_per_particle` (module docstring)."""
+    f = jnp.where(jnp.isfinite(fitness), jnp.maximum(fitness, 0.0), 0.0)
+    total = jnp.sum(f)
+    n = f.shape[0]
+    share = jnp.where(total > 0, f / jnp.where(total > 0, total, 1.0), jnp.float32(1.0 / n))
+    quota = budget * share
+    base = jnp.floor(quota)
+    left = jnp.int32(budget) - jnp.sum(base).astype(jnp.int32)
+    remainder = quota - base
+    # rank by remainder, descending, ties to the lower index (a stable sort)
+    order = jnp.argsort(-remainder, stable=True)
+    rank = jnp.zeros(n, jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    extra = (rank < left).astype(jnp.int32)
+    return jnp.minimum(base.astype(jnp.int32) + extra, jnp.int32(max_per_particle))
+
+
+class ASMRefiner(eqx.Module):
+    """The §5.5 refinement step for `Condensation(refiner=...)`: a fixed budget of ASM
+    iterations per frame, shared among the particles in proportion to their fitness (module
+    docstring).
+
+    **Fields (all static):**
+    - `budget`: ASM iterations shared out per frame (the thesis: 50).
+    - `max_per_particle`: the most any one particle gets (bounds the masked loop).
+    - `options`: the `ASMOptions` of each iteration (`n_iter` and `tol` are not used; its
+      `closed`, `parts`, `n_samples`, `spacing` should match the tracker's fitness).
+    """
+
+    budget: int = eqx.field(static=True, default=50)
+    max_per_particle: int = eqx.field(static=True, default=8)
+    options: ASMOptions = eqx.field(static=True, default=ASMOptions())
+
+    def __check_init__(self):
+        check_positive_int(self.budget, "budget")
+        check_positive_int(self.max_per_particle, "max_per_particle")
+        if not isinstance(self.options, ASMOptions):
+            raise ValueError(f"options: expected a jaxshape.fit.ASMOptions, got "
+                             f"{type(self.options).__name__}")
+
+    def __call__(self, key, model, particles: Particles, fitness: Float[Array, " P"],
+                 image) -> Particles:
+        """Refine a population `(P, d)` on the frame's `ASMImage` (its finest level)."""
+        del key  # deterministic
+        grey = image.grey[0]
+        counts = allocate(fitness, self.budget, self.max_per_particle)
+        step = jax.vmap(lambda s: _iterate(model, grey, s, self.options))
+
+        def cond(carry):
+            r, _ = carry
+            return r < jnp.max(counts)
+
+        def body(carry):
+            r, s = carry
+            new = step(s)
+            return r + 1, jnp.where((counts > r)[:, None], new, s)
+
+        _, s = lax.while_loop(cond, body, (jnp.int32(0), particles.s))
+        patch = particles.patch
+        if hasattr(model, "patches"):
+            patch = jax.vmap(model.membership)(s[:, POSE_DIM:]).astype(jnp.int32)
+        return Particles(s, particles.s_prev, patch)
+
+
+def _iterate(model, grey, s, options):
+    pose, b, _, _ = asm_iteration(model, grey, pose_of(s), s[POSE_DIM:], options)
+    new = state_vector(pose, b)
+    # an iteration that collapses the scale (or meets no edges in a degenerate frame) leaves
+    # the particle where it was rather than poisoning the population with NaN
+    ok = jnp.all(jnp.isfinite(new)) & (pose.scale > 0)
+    return jnp.where(ok, new, s)
+
+
+def hybrid_tracker(
+    model,
+    dynamics,
+    n_particles: int = 50,
+    *,
+    budget: int = 50,
+    max_per_particle: int = 8,
+    asm_options: ASMOptions | None = None,
+    **condensation,
+):
+    """The §5.5 hybrid tracker: `Condensation(model, dynamics, n_particles, refiner=
+    ASMRefiner(budget, max_per_particle, options))` (the thesis: 50 particles, 50 ASM cycles
+    per frame). `asm_options` defaults to `ASMOptions` with the tracker's `closed`, `parts`,
+    `n_samples` and `spacing`; `**condensation` are `Condensation`'s keyword arguments."""
+    from ._condensation import Condensation
+
+    if asm_options is None:
+        keys = ("closed", "parts", "n_samples", "spacing")
+        asm_options = ASMOptions(**{k: condensation[k] for k in keys if k in condensation})
+    refiner = ASMRefiner(budget, max_per_particle, asm_options)
+    return Condensation(model, dynamics, n_particles, refiner=refiner, **condensation)

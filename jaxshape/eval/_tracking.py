@@ -81,11 +81,12 @@ def _densify(points: np.ndarray, closed: bool, step: float = 2.0) -> np.ndarray:
     """Points at most `step` px apart along a polyline (the outline side of the distance
     then weighs the boundary by length, not by how densely it was given)."""
     pts = np.concatenate([points, points[:1]]) if closed else points
-    out = [pts[:1]]
-    for p, q in zip(pts[:-1], pts[1:]):
-        n = max(1, int(np.ceil(np.linalg.norm(q - p) / step)))
-        out.append(p + (q - p) * (np.arange(1, n + 1)[:, None] / n))
-    return np.concatenate(out).astype(np.float32)
+    seg = pts[1:] - pts[:-1]
+    n = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / step).astype(np.int64))
+    which = np.repeat(np.arange(len(seg)), n)
+    frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + 1) / np.repeat(n, n)
+    out = pts[which] + seg[which] * frac[:, None]
+    return np.concatenate([pts[:1], out]).astype(np.float32)
 
 
 def tracked_fraction(errors: ArrayIn, threshold: float) -> float:

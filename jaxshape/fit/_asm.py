@@ -147,15 +147,19 @@ def _smooth(image, sigma: float):
     return _smooth_axis(_smooth_axis(image, taps, 0), taps, 1)
 
 
-def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int) -> ASMImage:
-    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin` static),
-    for use inside compiled code such as a tracker's `lax.scan` over frames."""
-    grey, edges = [], []
+def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int, *,
+                   grey: bool = True) -> ASMImage:
+    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin`, `grey`
+    static), for use inside compiled code such as a tracker's `lax.scan` over frames.
+    `grey=False` leaves the grey levels out (`ASMImage.grey == ()`) for callers that only
+    score the fitness, which reads the edge strengths alone."""
+    greys, edges = [], []
     for level in pyramid_levels(image, levels):
         smooth = _smooth(level, sigma)
-        grey.append(_pack(smooth, margin))
+        if grey:
+            greys.append(_pack(smooth, margin))
         edges.append(_pack(_edge_image(smooth, full_strength, sigma=0.0), margin))
-    return ASMImage(tuple(grey), tuple(edges))
+    return ASMImage(tuple(greys), tuple(edges))
 
 
 def prepare_image(

@@ -52,11 +52,10 @@ from .._validation import (
     check_positive_float,
     check_positive_int,
 )
-from ..fit._asm import ASMImage, _smooth, prepare_levels
+from ..fit._asm import ASMImage, prepare_levels
 from ..geometry import check_parts
-from ..image._evidence import _edge_image
 from ..image._fitness import compiled_fitness
-from ..image._profiles import _pack, check_profile_args, half_length, margin_for
+from ..image._profiles import check_profile_args, half_length, margin_for
 from ..models import AbstractShapeModel
 from ._resample import _IMPLS, RESAMPLERS, _ess, _normalise
 from ._state import POSE_DIM, AbstractDynamics, Particles, shapes_of
@@ -219,13 +218,9 @@ class Condensation(eqx.Module):
             raise ValueError(f"dynamics: expected a jaxshape.track.AbstractDynamics, got "
                              f"{type(dynamics).__name__}")
         d = POSE_DIM + model.n_params
-        try:
-            dim = dynamics.dim
-        except NotImplementedError:
-            dim = None
-        if dim is not None and dim != d:
+        if dynamics.dim != d:
             raise ValueError(f"dynamics: expected a state of dimension {d} (4 pose + "
-                             f"{model.n_params} shape parameters), got dim {dim}")
+                             f"{model.n_params} shape parameters), got dim {dynamics.dim}")
         self.model = model
         self.dynamics = dynamics
         self.n_particles = check_positive_int(n_particles, "n_particles")
@@ -303,13 +298,9 @@ class Condensation(eqx.Module):
         if frame.dtype == jnp.uint8:
             frame = frame.astype(jnp.float32) / 255.0
         frame = frame.astype(jnp.float32)
-        if self.refiner is not None:
-            return prepare_levels(frame, 1, self.smooth, jnp.float32(self.full_strength),
-                                  self.margin)
         # Without a refiner only the edge strengths are read: skip packing the grey levels.
-        edges = _edge_image(_smooth(frame, self.smooth), jnp.float32(self.full_strength),
-                            sigma=0.0)
-        return ASMImage((), (_pack(edges, self.margin),))
+        return prepare_levels(frame, 1, self.smooth, jnp.float32(self.full_strength),
+                              self.margin, grey=self.refiner is not None)
 
     def _step(self, key, population: Particles, log_weights, image: ASMImage):
         k_resample, k_propagate, k_refine = jax.random.split(key, 3)

@@ -13,7 +13,10 @@ propagate one particle and are `vmap`-ed over the population.
 
 from __future__ import annotations
 
+import abc
+
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
@@ -94,15 +97,15 @@ class AbstractDynamics(eqx.Module):
     per particle. `dim` is `d = 4 + t`."""
 
     @property
+    @abc.abstractmethod
     def dim(self) -> int:
-        raise NotImplementedError
+        """`d = 4 + t`, the dimension of the state this dynamics moves."""
 
+    @abc.abstractmethod
     def propagate(self, key, particle: Particles) -> Particles:
-        raise NotImplementedError
+        """One draw of the next state of ONE particle (see the class docstring)."""
 
     def propagate_many(self, key, population: Particles) -> Particles:
         """`propagate` over a population `(P, d)`, one key per particle."""
-        import jax
-
         keys = jax.random.split(key, population.s.shape[0])
         return eqx.filter_vmap(self.propagate)(keys, population)

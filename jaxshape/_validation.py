@@ -127,3 +127,7 @@ def check_key(key, name: str = "key"):
 # arrays, nested lists): the checks above, not the annotation, enforce shape and dtype, so a
 # bad argument gets a ValueError naming it rather than a type-checker's TypeError.
 ArrayIn = Annotated[Any, "array-like, validated eagerly at the boundary"]
+
+# Arguments a function validates itself (a ValueError naming them, not a type-checker's
+# error): objects such as a topology, a view, a state or options.
+Checked = Annotated[Any, "validated eagerly at the boundary"]

@@ -41,3 +41,11 @@ from ._video import silhouettes_from_video as silhouettes_from_video
 from ._video import video_info as video_info
 from ._video import write_images as write_images
 from ._video import write_video as write_video
+from ._volume import ProfileEdges as ProfileEdges
+from ._volume import median_filter_3d as median_filter_3d
+from ._volume import otsu_threshold as otsu_threshold
+from ._volume import preprocess_volume as preprocess_volume
+from ._volume import profile_edges as profile_edges
+from ._volume import resample_slices as resample_slices
+from ._volume import sample_volume as sample_volume
+from ._volume import threshold_volume as threshold_volume

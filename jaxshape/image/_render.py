@@ -57,6 +57,36 @@ def _clutter(rng: np.random.Generator, canvas: np.ndarray, count: int, size) -> 
             _fill(canvas, [blob], value, closed=True)
 
 
+def check_canvas(size, blur, noise, clutter, background, foreground, name: str = "size"):
+    """Validate the canvas settings shared by the renderers; returns
+    `(height, width, blur, noise, clutter)`."""
+    if len(size) != 2:
+        raise ValueError(f"{name}: expected (height, width), got {size!r}")
+    height = check_positive_int(size[0], f"{name}[0] (height)")
+    width = check_positive_int(size[1], f"{name}[1] (width)")
+    blur = check_positive_float(blur, "blur", allow_zero=True)
+    noise = check_positive_float(noise, "noise", allow_zero=True)
+    clutter = check_positive_int(clutter, "clutter", minimum=0)
+    for label, v in (("background", background), ("foreground", foreground)):
+        if not (np.isfinite(float(v)) and 0.0 <= float(v) <= 1.0):
+            raise ValueError(f"{label}: expected an intensity in [0, 1], got {v!r}")
+    return height, width, blur, noise, clutter
+
+
+def finish_canvas(canvas: np.ndarray, size, blur: float, noise: float,
+                  rng: np.random.Generator) -> np.ndarray:
+    """Down-sample a supersampled canvas to `size` (area averaging: anti-aliasing), blur it,
+    add Gaussian noise and clip to [0, 1]."""
+    height, width = size
+    image = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
+    if blur > 0:
+        image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur, sigmaY=blur,
+                                 borderType=cv2.BORDER_REPLICATE)
+    if noise > 0:
+        image = image + rng.normal(0.0, noise, image.shape).astype(np.float32)
+    return np.clip(image, 0.0, 1.0).astype(np.float32)
+
+
 def render_shape(
     key,
     shape: ArrayIn,
@@ -98,17 +128,9 @@ def render_shape(
         raise ValueError(
             f"shape: expected at least {3 if closed else 2} landmarks, got {shape.shape[0]}"
         )
-    if len(size) != 2:
-        raise ValueError(f"size: expected (height, width), got {size!r}")
-    height = check_positive_int(size[0], "size[0] (height)")
-    width = check_positive_int(size[1], "size[1] (width)")
-    blur = check_positive_float(blur, "blur", allow_zero=True)
-    noise = check_positive_float(noise, "noise", allow_zero=True)
+    height, width, blur, noise, clutter = check_canvas(size, blur, noise, clutter, background,
+                                                       foreground)
     contrast = check_positive_float(contrast, "contrast", allow_zero=True)
-    clutter = check_positive_int(clutter, "clutter", minimum=0)
-    for name, v in (("background", background), ("foreground", foreground)):
-        if not (np.isfinite(float(v)) and 0.0 <= float(v) <= 1.0):
-            raise ValueError(f"{name}: expected an intensity in [0, 1], got {v!r}")
 
     seed = np.asarray(jax.random.bits(key, (4,), dtype=jnp.uint32))
     rng = np.random.default_rng([int(s) for s in seed])
@@ -119,10 +141,4 @@ def render_shape(
     pieces = [shape] if parts is None else [shape[a:b] for a, b in parts]
     for piece in pieces:  # one call per polygon: fillPoly alternates fill where they overlap
         _fill(canvas, [piece], value, closed, thickness=0 if closed else 2)
-    image = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
-    if blur > 0:
-        image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur, sigmaY=blur,
-                                 borderType=cv2.BORDER_REPLICATE)
-    if noise > 0:
-        image = image + rng.normal(0.0, noise, image.shape).astype(np.float32)
-    return np.clip(image, 0.0, 1.0).astype(np.float32)
+    return finish_canvas(canvas, (height, width), blur, noise, rng)

@@ -1,6 +1,31 @@
 """Layer 2: 3D deformable models (Heap 1998, Chapter 6): 2-simplex meshes, physically based
 fitting to volumes, 3D PDM tracking from one or two 2D views, self-occlusion, stereo."""
 
+from ._camera import View as View
+from ._camera import boundary_vertices as boundary_vertices
+from ._camera import calibrate_view as calibrate_view
+from ._camera import mirror_stereo_rig as mirror_stereo_rig
+from ._camera import mirror_view as mirror_view
+from ._camera import reflection_matrix as reflection_matrix
+from ._camera import triangulate as triangulate
+from ._fitting import FitOptions as FitOptions
+from ._fitting import FitResult as FitResult
+from ._fitting import Guides as Guides
+from ._fitting import fit_simplex_mesh as fit_simplex_mesh
+from ._fitting import guiding_forces as guiding_forces
+from ._fitting import image_forces as image_forces
+from ._occlusion import facet_boxes as facet_boxes
+from ._occlusion import occluded_vertices as occluded_vertices
+from ._occlusion import vertex_visibility as vertex_visibility
+from ._render3d import render_mesh_silhouette as render_mesh_silhouette
+from ._render3d import render_sequence as render_sequence
+from ._render3d import render_views_silhouette as render_views_silhouette
+from ._simplex import internal_force as internal_force
+from ._simplex import mean_edge_length as mean_edge_length
+from ._simplex import mesh_volume as mesh_volume
+from ._simplex import metric_parameters as metric_parameters
+from ._simplex import simplex_angles as simplex_angles
+from ._simplex import simplex_step as simplex_step
 from ._topology import SimplexTopology as SimplexTopology
 from ._topology import check_topology as check_topology
 from ._topology import dual_mesh as dual_mesh
@@ -8,3 +33,15 @@ from ._topology import geodesic_sphere as geodesic_sphere
 from ._topology import mesh_edges as mesh_edges
 from ._topology import simplex_sphere as simplex_sphere
 from ._topology import vertex_normals as vertex_normals
+from ._track3d import Evidence3D as Evidence3D
+from ._track3d import PoseErrors as PoseErrors
+from ._track3d import Track3DOptions as Track3DOptions
+from ._track3d import Track3DResult as Track3DResult
+from ._track3d import Track3DState as Track3DState
+from ._track3d import gather_evidence as gather_evidence
+from ._track3d import pose_errors as pose_errors
+from ._track3d import posed_points as posed_points
+from ._track3d import posed_trajectory as posed_trajectory
+from ._track3d import track3d as track3d
+from ._track3d import track3d_step as track3d_step
+from ._update3d import weighted_arun as weighted_arun

@@ -1,0 +1,447 @@
+r"""Tracking a 3D PDM from 2D images: the 3D Active Shape Model of Heap (1998), §6.3-6.5.
+
+One iteration, with the posed model `X_i = s R x_i + u` (eq 6.5), `x = x̄ + P b` (eq 6.4):
+
+1. **Evidence** (§6.3.1), in each view (`View`, scaled orthographic): the unit normal `n_i`
+   of the plane through vertex `i`'s three neighbours (`vertex_normals`); the vertex is on
+   the projected boundary when `n_i` is within `max_angle_deg` (30°) of the image plane
+   (`boundary_vertices`), and visible unless a facet occludes it (eqs 6.19-6.20,
+   `occluded_vertices`; option `occlusion`). For each such vertex the strongest edge along
+   the projection of `n_i` into the image (normalised) is found by
+   `jaxshape.image.strongest_edges`' search; its pixel movement is mapped back to a world
+   movement `dX_i` with zero depth in that view's frame, and `W_i` is the edge's strength.
+   Other vertices get `dX_i = 0`, `W_i = 0`.
+2. **Stereo** (§6.5.1): with several views, every view's evidence is taken in world
+   coordinates and, where a vertex has evidence in more than one view, the strongest is kept.
+3. **Update** (eqs 6.8-6.18): `jaxshape.mesh._update3d` (module docstring there): weighted
+   Arun pose, scale as a ratio (`s' = s ds`, or fixed, §6.4), pose-compensated residual in
+   the model frame, weighted per-mode shape update, then the PDM constraint. Optionally the
+   directional weights of eqs 6.15-6.18.
+
+The thesis performs "only a single iteration" per frame (`n_iter=1`, the default); the
+model's pose in one frame starts the next. `track3d` runs a whole sequence in one
+`lax.scan` under `jit`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Float, Int
+
+from .._validation import (
+    ArrayIn,
+    Checked,
+    as_float_array,
+    check_finite,
+    check_positive_float,
+    check_positive_int,
+)
+from ..geometry import Similarity3D
+from ..image._evidence import _check_polarity, _strongest_edges
+from ..image._profiles import _pack, check_image, profile_offsets
+from ..models import AbstractShapeModel
+from ._camera import View, boundary_vertices, check_views
+from ._occlusion import occluded_vertices
+from ._topology import SimplexTopology, vertex_normals
+from ._update3d import model_update
+
+SHAPE_UPDATES = ("exact", "diagonal")
+
+
+@dataclasses.dataclass(frozen=True)
+class Track3DOptions:
+    """The settings of the 3D tracker (hashable). All but `directional` and `fixed_scale`
+    are static (one compilation per distinct set); those two only change arithmetic and are
+    passed into the compiled tracker as arrays.
+
+    - `n_samples`, `spacing`: `K` profile samples per boundary vertex, `spacing` px apart, so
+      the edge search reaches `±(K-1)/2 * spacing` px along the projected normal.
+    - `polarity`: 0 (either), +1 or -1 (intensity falling outwards: a bright object on a
+      dark background), as `jaxshape.image.strongest_edges`.
+    - `min_strength`: the intensity change an edge must exceed to count.
+    - `max_angle_deg`: a vertex is on the boundary when its normal is within this angle of
+      the image plane (§6.3.1: 30°).
+    - `occlusion`: drop vertices a facet occludes (eqs 6.19-6.20).
+    - `occlusion_chunk`: optional vertices per block in the occlusion test (memory bound).
+    - `directional`: the directional weights of eqs 6.15-6.18 (else "simply weighted").
+    - `fixed_scale`: hold the scale `s` constant (§6.4).
+    - `n_iter`: iterations per frame (the thesis: 1).
+    - `shape_update`: `"exact"` (normal equations) or `"diagonal"` (eq 6.14 as printed).
+    """
+
+    n_samples: int = 21
+    spacing: float = 1.0
+    polarity: int = 0
+    min_strength: float = 0.0
+    max_angle_deg: float = 30.0
+    occlusion: bool = True
+    occlusion_chunk: int | None = None
+    directional: bool = True
+    fixed_scale: bool = False
+    n_iter: int = 1
+    shape_update: str = "exact"
+
+    def __post_init__(self):
+        n = check_positive_int(self.n_samples, "n_samples", minimum=3)
+        spacing = check_positive_float(self.spacing, "spacing")
+        _check_polarity(self.polarity)
+        strength = check_positive_float(self.min_strength, "min_strength", allow_zero=True)
+        angle = check_positive_float(self.max_angle_deg, "max_angle_deg")
+        if angle > 90.0:
+            raise ValueError(f"max_angle_deg: expected an angle in (0, 90], got {angle}")
+        if self.occlusion_chunk is not None:
+            check_positive_int(self.occlusion_chunk, "occlusion_chunk")
+        check_positive_int(self.n_iter, "n_iter")
+        if self.shape_update not in SHAPE_UPDATES:
+            raise ValueError(
+                f"shape_update: expected one of {SHAPE_UPDATES}, got {self.shape_update!r}"
+            )
+        for name in ("occlusion", "directional", "fixed_scale"):
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        object.__setattr__(self, "n_samples", n)
+        object.__setattr__(self, "spacing", spacing)
+        object.__setattr__(self, "min_strength", strength)
+        object.__setattr__(self, "max_angle_deg", angle)
+
+
+class Track3DState(eqx.Module):
+    """The tracker's state: the pose `(u, s, R)` (eq 6.5) and the shape parameters `b`.
+
+    **Fields:**
+    - `pose`: a `Similarity3D` (`translation` `u`, `scale` `s`, `rotation` `R`).
+    - `b`: `(t,)` shape parameters.
+    """
+
+    pose: Similarity3D
+    b: Float[Array, " t"]
+
+    @classmethod
+    def create(cls, translation=(0.0, 0.0, 0.0), scale=1.0, rotation=None, b=None,
+               *, n_params: int | None = None) -> Track3DState:
+        """A state from plain numbers (`b` zeros of length `n_params` when not given)."""
+        if b is None:
+            if n_params is None:
+                raise ValueError("b: give b or n_params")
+            b = jnp.zeros(check_positive_int(n_params, "n_params"), jnp.float32)
+        return cls(Similarity3D.create(translation, scale, rotation),
+                   jnp.asarray(b, jnp.float32))
+
+
+class Evidence3D(eqx.Module):
+    """Image evidence for every vertex, in world coordinates (§6.3.1, §6.5.1).
+
+    - `movement`: `(N, 3)` suggested world movements `dX_i` (zero depth in their view).
+    - `weight`: `(N,)` `W_i` (0: no evidence).
+    - `direction`: `(N, 3)` the unit world direction the edge was sought along.
+    - `translation_weights`: `(N, 3, 3)` `Qᵀ diag(a_i, b_i, 0) Q`, eq 6.8 / 6.15's weight
+      vector in the frame of the view the evidence came from.
+    - `view`: `(N,)` int32 index of that view (-1: none).
+    """
+
+    movement: Float[Array, "N 3"]
+    weight: Float[Array, " N"]
+    direction: Float[Array, "N 3"]
+    translation_weights: Float[Array, "N 3 3"]
+    view: Int[Array, " N"]
+
+
+class Track3DResult(eqx.Module):
+    """Per-frame output of `track3d` (leading axis `T`).
+
+    - `translation` `(T, 3)`, `scale` `(T,)`, `rotation` `(T, 3, 3)`: the pose after each
+      frame; `b` `(T, t)`; `n_evidence` `(T,)` int32, the vertices with evidence in the
+      frame's last iteration.
+    """
+
+    translation: Float[Array, "T 3"]
+    scale: Float[Array, " T"]
+    rotation: Float[Array, "T 3 3"]
+    b: Float[Array, "T t"]
+    n_evidence: Int[Array, " T"]
+
+    @property
+    def final_state(self) -> Track3DState:
+        return Track3DState(Similarity3D(self.translation[-1], self.scale[-1],
+                                         self.rotation[-1]), self.b[-1])
+
+
+def posed_points(model, state: Track3DState) -> Float[Array, "N 3"]:
+    """The posed model `X = s R (x̄ + P b) + u` (eqs 6.4-6.5). Pure."""
+    return state.pose.apply(model.from_params(state.b))
+
+
+def _view_evidence(packed, X, normals, view: View, faces, offsets, opts: Track3DOptions,
+                   directional):
+    boundary = boundary_vertices(normals, view, opts.max_angle_deg)
+    n2 = view.project_vectors(normals)
+    length = jnp.linalg.norm(n2, axis=-1, keepdims=True)
+    n2 = jnp.where(length > 0, n2 / jnp.where(length > 0, length, 1.0), 0.0)
+    edges = _strongest_edges(packed, view.project(X), n2, offsets, jnp.float32(opts.spacing),
+                             jnp.float32(opts.min_strength), polarity=opts.polarity)
+    ok = boundary & (length[:, 0] > 0)
+    if opts.occlusion:
+        ok = ok & ~occluded_vertices(view.to_frame(X), faces, chunk_size=opts.occlusion_chunk)
+    W = jnp.where(ok, edges.weight, 0.0)
+    dX = jnp.where(ok[:, None], view.unproject_movement(edges.movement), 0.0)
+    direction = n2 @ view.rotation[:2]  # unit: Q's rows are orthonormal
+    # eq 6.15 (per axis of the view frame) or eq 6.8
+    diag = jnp.where(directional, W[:, None] * jnp.abs(n2), jnp.stack([W, W], axis=-1))
+    q = view.rotation[:2]
+    M = jnp.einsum("ai,na,aj->nij", q, diag, q)
+    return W, dX, direction, M
+
+
+def gather_evidence(model, topology: SimplexTopology, views: tuple[View, ...], packed,
+                    state: Track3DState, opts: Track3DOptions, directional=None) -> Evidence3D:
+    """Steps 1-2 of the module docstring for one frame (a `PackedImage` every view samples).
+    Pure, no checks. `directional` (default `opts.directional`) may be a traced bool."""
+    if directional is None:
+        directional = opts.directional
+    X = posed_points(model, state)
+    normals = vertex_normals(X, topology.neighbours)
+    offsets = profile_offsets(opts.n_samples, opts.spacing)
+    per_view = [_view_evidence(packed, X, normals, v, topology.faces, offsets, opts,
+                               directional)
+                for v in views]
+    W, dX, direction, M = (jnp.stack(parts) for parts in zip(*per_view))
+    best = jnp.argmax(W, axis=0)  # the strongest measurement of each vertex (§6.5.1)
+    idx = jnp.arange(W.shape[1])
+    w = W[best, idx]
+    view_id = jnp.where(w > 0, best, -1).astype(jnp.int32)
+    return Evidence3D(dX[best, idx], w, direction[best, idx], M[best, idx], view_id)
+
+
+def _iteration(model, topology, views, packed, state: Track3DState, opts: Track3DOptions,
+               flags):
+    directional, fixed_scale = flags
+    ev = gather_evidence(model, topology, views, packed, state, opts, directional)
+    # eq 6.18: the same per-axis weights as eq 6.15; else W_i I (eq 6.14)
+    iso = ev.weight[:, None, None] * jnp.eye(3, dtype=ev.weight.dtype)
+    Wb = jnp.where(directional, ev.translation_weights, iso)
+    pose, b = model_update(model, state.pose, state.b, ev.movement, ev.weight,
+                           ev.translation_weights, Wb, ev.direction,
+                           directional=directional, fixed_scale=fixed_scale,
+                           exact=opts.shape_update == "exact")
+    return Track3DState(pose, b), jnp.sum(ev.weight > 0).astype(jnp.int32)
+
+
+def _flags(opts: Track3DOptions, flags):
+    return (opts.directional, opts.fixed_scale) if flags is None else flags
+
+
+def step_frame(model, topology, views, image, state: Track3DState, opts: Track3DOptions,
+               flags=None):
+    """`opts.n_iter` iterations on one `(H, W)` frame: `(state', n_evidence)`. Pure.
+    `flags`: optional traced `(directional, fixed_scale)` overriding `opts`'."""
+    flags = _flags(opts, flags)
+    packed = _pack(image.astype(jnp.float32), 1)
+    if opts.n_iter == 1:
+        return _iteration(model, topology, views, packed, state, opts, flags)
+
+    def body(carry, _):
+        new, count = _iteration(model, topology, views, packed, carry, opts, flags)
+        return new, count
+
+    state, counts = lax.scan(body, state, None, length=opts.n_iter)
+    return state, counts[-1]
+
+
+def _split(opts: Track3DOptions):
+    """The options as (static part, traced flags): the weighting and the scale switch only
+    change arithmetic, so they travel as arrays and one compilation serves them all."""
+    static = dataclasses.replace(opts, directional=False, fixed_scale=False)
+    return static, (jnp.asarray(opts.directional), jnp.asarray(opts.fixed_scale))
+
+
+@functools.partial(jax.jit, static_argnames=("opts",))
+def _step_jit(model, topology, views, image, state, opts, flags):
+    return step_frame(model, topology, views, image, state, opts, flags)
+
+
+def track_frames(model, topology, views, frames, state: Track3DState, opts: Track3DOptions,
+                 flags=None):
+    """`track3d` without the checks: pure, jit-able."""
+    flags = _flags(opts, flags)
+
+    def step(carry, frame):
+        new, count = step_frame(model, topology, views, frame, carry, opts, flags)
+        p = new.pose
+        return new, (p.translation, p.scale, p.rotation, new.b, count)
+
+    _, out = lax.scan(step, state, frames)
+    return Track3DResult(*out)
+
+
+_track_jit = jax.jit(track_frames, static_argnames=("opts",))
+
+
+def _check_model(model, topology) -> AbstractShapeModel:
+    if not isinstance(model, AbstractShapeModel):
+        raise ValueError(f"model: expected a jaxshape shape model (e.g. PDM), got "
+                         f"{type(model).__name__}")
+    if model.n_dims != 3:
+        raise ValueError(f"model: expected a 3D model (landmarks of dimension 3), got "
+                         f"dimension {model.n_dims}")
+    if not isinstance(topology, SimplexTopology):
+        raise ValueError(f"topology: expected a SimplexTopology, got {type(topology).__name__}")
+    if model.n_landmarks != topology.n_vertices:
+        raise ValueError(f"topology: expected {model.n_landmarks} vertices like the model, got "
+                         f"{topology.n_vertices}")
+    return model
+
+
+def _check_state(model, state) -> Track3DState:
+    if not isinstance(state, Track3DState):
+        raise ValueError(f"state: expected a Track3DState, got {type(state).__name__}")
+    p = state.pose
+    shapes = {"translation": (3,), "scale": (), "rotation": (3, 3)}
+    for name, shape in shapes.items():
+        leaf = as_float_array(getattr(p, name), f"state.pose.{name}")
+        if leaf.shape != shape:
+            raise ValueError(f"state.pose.{name}: expected shape {shape}, got {leaf.shape}")
+        check_finite(leaf, f"state.pose.{name}")
+    b = as_float_array(state.b, "state.b")
+    if b.shape != (model.n_params,):
+        raise ValueError(f"state.b: expected shape ({model.n_params},), got {tuple(b.shape)}")
+    check_finite(b, "state.b")
+    scale = float(p.scale) if not isinstance(p.scale, jax.core.Tracer) else 1.0
+    if not scale > 0:
+        raise ValueError(f"state.pose.scale: expected a scale > 0, got {scale}")
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return Track3DState(Similarity3D(f32(p.translation), f32(p.scale), f32(p.rotation)), f32(b))
+
+
+def _check_options(options) -> Track3DOptions:
+    if options is None:
+        return Track3DOptions()
+    if not isinstance(options, Track3DOptions):
+        raise ValueError(f"options: expected a Track3DOptions, got {type(options).__name__}")
+    return options
+
+
+def track3d_step(
+    model: Checked,
+    topology: Checked,
+    views: Checked,
+    image: ArrayIn,
+    state: Checked,
+    options: Checked = None,
+) -> tuple[Track3DState, Int[Array, ""]]:
+    """One frame of 3D PDM tracking (Heap 1998, §6.3-6.5): `options.n_iter` iterations of
+    evidence gathering and the weighted update (module docstring). Compiled once per
+    model structure, view count, image size and static options (`directional` and
+    `fixed_scale` are not static).
+
+    **Arguments:**
+    - `model`: a 3D shape model (`PDM.fit` of `(E, N, 3)` meshes).
+    - `topology`: the mesh connectivity (`N` vertices).
+    - `views`: a `View`, a sequence of `View`s all sampling `image` (a camera and its
+      mirror image, §6.5.1), or `None` for the identity view.
+    - `image`: `(H, W)` grey image.
+    - `state`: the `Track3DState` to start from.
+    - `options`: `Track3DOptions`.
+
+    **Returns:** `(state', n_evidence)`, the number of vertices with evidence in the last
+    iteration.
+    """
+    model = _check_model(model, topology)
+    views = check_views(views)
+    image = check_image(image)
+    if not hasattr(image, "shape"):
+        raise ValueError("image: expected a plain (H, W) image")
+    state = _check_state(model, state)
+    return _step_jit(model, topology, views, image, state, *_split(_check_options(options)))
+
+
+def track3d(
+    model: Checked,
+    topology: Checked,
+    frames: ArrayIn,
+    init_state: Checked,
+    views: Checked = None,
+    options: Checked = None,
+) -> Track3DResult:
+    """Track a 3D PDM over a sequence of 2D frames (Heap 1998, §6.3-6.5): each frame starts
+    from the previous frame's result, the first from `init_state`; the whole sequence is one
+    `lax.scan` in one compiled call (no retrace for another sequence of the same size).
+
+    **Arguments:**
+    - `model`, `topology`, `views`, `options`: as `track3d_step`.
+    - `frames`: `(T, H, W)` grey frames, `T >= 1` (with a mirror rig, each frame is the
+      combined image both views sample).
+    - `init_state`: the `Track3DState` for the first frame.
+
+    **Returns:** a `Track3DResult`.
+    """
+    model = _check_model(model, topology)
+    views = check_views(views)
+    frames = as_float_array(frames, "frames")
+    if frames.ndim != 3 or frames.shape[0] < 1 or min(frames.shape[1:]) < 1:
+        raise ValueError(f"frames: expected a (T, H, W) stack of grey frames with T >= 1, got "
+                         f"shape {tuple(frames.shape)}")
+    check_finite(frames, "frames")
+    state = _check_state(model, init_state)
+    return _track_jit(model, topology, views, jnp.asarray(frames, jnp.float32), state,
+                      *_split(_check_options(options)))
+
+
+def posed_trajectory(model, result: Checked) -> Float[Array, "T N 3"]:
+    """The posed model of every frame of a `Track3DResult` (or any result-like object with
+    `translation`, `scale`, `rotation`, `b` leading axis `T`): `s_t R_t x(b_t) + u_t`."""
+    x = jax.vmap(model.from_params)(jnp.asarray(result.b, jnp.float32))
+    rot = jnp.asarray(result.rotation, jnp.float32)
+    scale = jnp.asarray(result.scale, jnp.float32)
+    return (scale[:, None, None] * jnp.einsum("tij,tnj->tni", rot, x)
+            + jnp.asarray(result.translation, jnp.float32)[:, None, :])
+
+
+class PoseErrors(eqx.Module):
+    """Per-frame pose errors of a 3D track against ground truth (leading axis `T`).
+
+    - `translation`: `|u - u*|` (world units); `in_plane`: the same in one view's image
+      plane (px), `None` when no view was given.
+    - `rotation_deg`: the angle of `R R*ᵀ` (degrees).
+    - `scale_ratio`: `s / s*`.
+    """
+
+    translation: Float[Array, " T"]
+    in_plane: Float[Array, " T"] | None
+    rotation_deg: Float[Array, " T"]
+    scale_ratio: Float[Array, " T"]
+
+
+def pose_errors(result: Checked, truth: Checked, view: Checked = None
+                ) -> PoseErrors:
+    """Compare a track with the ground-truth poses (both `Track3DResult`-like: `translation`
+    `(T, 3)`, `scale` `(T,)`, `rotation` `(T, 3, 3)`; `truth.b` is not used).
+
+    **Arguments:**
+    - `result`: the tracker's output.
+    - `truth`: the true poses, same `T`.
+    - `view`: optional `View` in whose image plane to measure the translation (px).
+
+    **Returns:** a `PoseErrors`.
+    """
+    names = ("translation", "scale", "rotation")
+    got = [as_float_array(getattr(result, n), f"result.{n}") for n in names]
+    want = [as_float_array(getattr(truth, n), f"truth.{n}") for n in names]
+    for n, g, w in zip(names, got, want):
+        if g.shape != w.shape:
+            raise ValueError(f"truth.{n}: expected shape {tuple(g.shape)} like result.{n}, "
+                             f"got {tuple(w.shape)}")
+    du = got[0] - want[0]
+    rel = jnp.einsum("tij,tkj->tik", got[2], want[2])
+    cos = jnp.clip((jnp.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    in_plane = None
+    if view is not None:
+        if not isinstance(view, View):
+            raise ValueError(f"view: expected a View, got {type(view).__name__}")
+        in_plane = jnp.linalg.norm(view.project_vectors(du), axis=-1)
+    return PoseErrors(jnp.linalg.norm(du, axis=-1), in_plane, jnp.rad2deg(jnp.arccos(cos)),
+                      got[1] / want[1])

@@ -17,6 +17,7 @@ from jaxshape.data import (
     hand3d_placement,
     hand3d_sdf,
     hand3d_template,
+    hand3d_transfer,
     hand3d_vertices,
     hand3d_volume,
 )
@@ -276,3 +277,26 @@ def test_bad_inputs(template):
         hand3d_volume("seed", Hand3DPose(), shape=SMALL)
     with pytest.raises(ValueError, match="n"):
         hand3d_guides(template, Hand3DPose(), 501)
+
+
+def test_transfer_carries_points_with_their_part(template):
+    """Vertices whose nearest part is their own go exactly where the template says; a round
+    trip returns every point; unknown poses or bad points are rejected."""
+    a, b = HAND3D_POSES["spread"], HAND3D_POSES["index_bent"]
+    va = hand3d_vertices(template, a)
+    moved = np.asarray(hand3d_transfer(va, a, b))
+    want = np.asarray(hand3d_vertices(template, b))
+    same = np.linalg.norm(moved - want, axis=1) < 1e-3
+    assert same.mean() > 0.8
+    back = np.asarray(hand3d_transfer(moved, b, a))
+    ok = np.linalg.norm(back - np.asarray(va), axis=1) < 1e-3
+    assert ok.mean() > 0.95
+    # A rigid global motion carries every point rigidly, whatever its part.
+    g = HAND3D_POSES["rest"]._replace(rotation=(0.0, 0.0, 0.3), translation=(5.0, -2.0, 1.0))
+    rest = hand3d_vertices(template, HAND3D_POSES["rest"])
+    np.testing.assert_allclose(hand3d_transfer(rest, HAND3D_POSES["rest"], g),
+                               hand3d_vertices(template, g), atol=1e-3)
+    with pytest.raises(ValueError, match="points"):
+        hand3d_transfer(np.zeros((4, 2)), a, b)
+    with pytest.raises(ValueError, match="to_pose"):
+        hand3d_transfer(np.zeros((4, 3)), a, "rest")

@@ -31,6 +31,7 @@ from ._hand3d import hand3d_part_transforms as hand3d_part_transforms
 from ._hand3d import hand3d_placement as hand3d_placement
 from ._hand3d import hand3d_sdf as hand3d_sdf
 from ._hand3d import hand3d_set as hand3d_set
+from ._hand3d import hand3d_transfer as hand3d_transfer
 from ._hand3d import hand3d_volume as hand3d_volume
 from ._hand3d_template import HandTemplate as HandTemplate
 from ._hand3d_template import hand3d_guides as hand3d_guides

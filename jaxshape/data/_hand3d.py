@@ -44,7 +44,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._validation import ArrayIn, as_float_array, check_finite, check_key, check_positive_float
+from .._validation import (
+    ArrayIn,
+    Checked,
+    as_float_array,
+    check_finite,
+    check_key,
+    check_positive_float,
+)
 
 N_PARTS = 16
 PALM_CORE = (33.0, 38.0)  # half-extents of the palm's planar core rectangle
@@ -350,6 +357,36 @@ def hand3d_sdf(
     check_finite(p, "points")
     scale, c = _check_placement(scale, centre)
     return _hand_sdf_jit(pose, p.astype(jnp.float32), scale, c)
+
+
+def hand3d_transfer(
+    points: ArrayIn, from_pose: Checked, to_pose: Checked, *,
+    scale: float = _DEFAULT_SCALE, centre=_DEFAULT_CENTRE,
+) -> Float[Array, "N 3"]:
+    """Where points on (or near) the hand in `from_pose` go when the hand moves to `to_pose`:
+    each point is carried rigidly by the part nearest to it (the smallest per-part signed
+    distance). This is how the generator plays the human who finds, in a new scan, the
+    feature a vertex marked in an earlier one (§6.2.7), and how the consistency of fitted
+    correspondences across scans is measured.
+
+    **Arguments:**
+    - `points`: `(N, 3)` world points.
+    - `from_pose`, `to_pose`: `Hand3DPose`s.
+    - `scale`, `centre`: the placement (default: the 256x256x48 volume).
+
+    **Returns:** `(N, 3)` world points.
+    """
+    p = as_float_array(points, "points")
+    if p.ndim != 2 or p.shape[-1] != 3:
+        raise ValueError(f"points: expected shape (N, 3), got {tuple(p.shape)}")
+    check_finite(p, "points")
+    src, dst = check_pose(from_pose, "from_pose"), check_pose(to_pose, "to_pose")
+    scale, c = _check_placement(scale, centre)
+    part = jnp.argmin(part_sdf(src, p, scale, jnp.asarray(c, jnp.float32)), axis=-1)
+    r0, t0 = hand3d_part_transforms(src, scale=scale, centre=c)
+    r1, t1 = hand3d_part_transforms(dst, scale=scale, centre=c)
+    rest = jnp.einsum("nji,nj->ni", r0[part], p - t0[part])
+    return jnp.einsum("nij,nj->ni", r1[part], rest) + t1[part]
 
 
 # ---------------------------------------------------------------- volumes

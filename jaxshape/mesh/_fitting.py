@@ -77,6 +77,10 @@ class FitOptions(eqx.Module):
       `0` either.
     - `min_strength`: the intensity change an edge must exceed; a vertex finding none gets no
       image force and is "pulled into position by its neighbours".
+    - `max_step`: the largest distance a vertex may move in one iteration (voxels, > 0). The
+      simplex-angle force is stiff where a neighbourhood folds or its neighbours fall in line
+      (the circumcircle grows without bound); bounding the step keeps the explicit update of
+      eq. 6.2 stable there without changing it anywhere else.
     """
 
     alpha: float = 0.3
@@ -87,6 +91,7 @@ class FitOptions(eqx.Module):
     spacing: float = 1.0
     polarity: int = eqx.field(static=True, default=-1)
     min_strength: float = 0.1
+    max_step: float = 2.0
 
     def __check_init__(self):
         for name in ("alpha", "beta", "guide_k", "damping"):
@@ -95,14 +100,16 @@ class FitOptions(eqx.Module):
                 raise ValueError(f"{name}: expected a number in [0, 1], got {value!r}")
         check_positive_float(self.spacing, "spacing")
         check_positive_float(self.min_strength, "min_strength", allow_zero=True)
+        check_positive_float(self.max_step, "max_step")
         _check_polarity(self.polarity)
         k = self.n_samples
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 3 or k % 2 == 0:
             raise ValueError(f"n_samples: expected an odd integer >= 3, got {k!r}")
 
-    def _gains(self) -> Float[Array, "6"]:
+    def _gains(self) -> Float[Array, "7"]:
         return jnp.asarray(
-            [self.alpha, self.beta, self.guide_k, self.damping, self.spacing, self.min_strength],
+            [self.alpha, self.beta, self.guide_k, self.damping, self.spacing, self.min_strength,
+             self.max_step],
             dtype=jnp.float32,
         )
 
@@ -153,7 +160,7 @@ def _run_stage(
     shape, n_iter, n_samples, polarity, use_image, use_guides, truth_sdf,
 ):
     TRACE_COUNT["stage"] += 1
-    alpha, beta, guide_k, damping, spacing, min_strength = (gains[i] for i in range(6))
+    alpha, beta, guide_k, damping, spacing, min_strength, max_step = (gains[i] for i in range(7))
     eps = jnp.full(points.shape, 1.0 / 3.0, dtype=points.dtype)
 
     def body(carry, _):
@@ -166,7 +173,9 @@ def _run_stage(
             )
         if use_guides:
             force = force + _guide_force(p, guide_index, guide_target, guide_k)
-        p_new = _step(p, p_prev, force, damping)
+        step = _step(p, p_prev, force, damping) - p
+        length = jnp.linalg.norm(step, axis=-1, keepdims=True)
+        p_new = p + step * jnp.minimum(1.0, max_step / jnp.maximum(length, 1e-12))
         moved = jnp.mean(jnp.linalg.norm(p_new - p, axis=-1))
         residual = jnp.mean(jnp.abs(truth_sdf(p_new))) if truth_sdf is not None else moved
         return (p_new, p), (moved, residual)

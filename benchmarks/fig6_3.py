@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import time
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -34,6 +35,7 @@ from _common import machine, parser, table, write_json
 
 from jaxshape.data import (
     HAND3D_POSES,
+    Hand3DPose,
     hand3d_guides,
     hand3d_placement,
     hand3d_sdf,
@@ -42,9 +44,23 @@ from jaxshape.data import (
     hand3d_vertices,
     hand3d_volume,
 )
+from jaxshape.data._hand3d import check_pose
 from jaxshape.image import preprocess_volume
 from jaxshape.mesh import FitOptions, Guides, fit_simplex_mesh
 from jaxshape.models import PDM, HybridMapping, HybridPDM
+
+
+class TrueSurface(eqx.Module):
+    """The true surface's signed distance as a pytree: the pose is traced, so every scan
+    reuses the compiled fitting stages (a fresh closure per scan would recompile them)."""
+
+    pose: Hand3DPose
+    scale: float = eqx.field(static=True)
+    centre: tuple = eqx.field(static=True)
+
+    def __call__(self, points):
+        return hand3d_sdf(self.pose, points, scale=self.scale, centre=self.centre)
+
 
 #: Convergence: the first iteration after which the residual stays within this of its final.
 CONVERGED_MM = 0.1
@@ -82,9 +98,7 @@ def fit_scans(key, template, volumes, placement, *, n_first, n_later, first_iter
             target = hand3d_transfer(fits[0][index], volumes[0].pose, vol.pose, scale=scale,
                                      centre=centre)
 
-        def truth(p, pose=vol.pose):
-            return hand3d_sdf(pose, p, scale=scale, centre=centre)
-
+        truth = TrueSurface(check_pose(vol.pose), scale, tuple(centre))
         t0 = time.perf_counter()
         result = fit_simplex_mesh(binary, template.topology, initial,
                                   guides=Guides(index, target),

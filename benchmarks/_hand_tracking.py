@@ -1,10 +1,11 @@
 """The hand-tracking set-up shared by the Chapter 5 benchmarks (fig5_5, fig5_6, fig5_8).
 
-Training (§5.4): a continuous rendered hand sequence (`jaxshape.data.hand_training_sequence`,
-smooth and sudden gesture changes), put through the automatic pipeline (silhouette -> 100
-equally spaced landmarks, `data.hand_shape_set`), an HPDM of 20 patches on those shapes
-(global PCA 95% of the variance, overlap 1.5, nearest-patch constraint), and the Markov
-transition matrix from the same frames' consecutive pairs (eqs 5.1-5.2).
+Training (§5.4, the steps of `jaxshape.pipeline`): a continuous rendered hand sequence
+(`jaxshape.data.hand_training_sequence`, smooth and sudden gesture changes), put through
+the automatic pipeline (silhouette -> 100 equally spaced landmarks, `data.hand_shape_set`),
+an HPDM of 20 patches on those shapes (global PCA 95% of the variance, overlap 1.5,
+nearest-patch constraint), and the Markov transition matrix from the same frames'
+consecutive pairs (eqs 5.1-5.2).
 
 Test: an unseen sequence from another key. Its ground truth is the renderer's outline
 (`HandSequence.contours`); a tracked frame's error is the symmetric mean contour distance
@@ -21,12 +22,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxshape import data, eval, models, track
+from jaxshape import data, eval, pipeline, track
 
-N_LANDMARKS = 100
-K_PATCHES = 20
-VARIANCE = 0.95
-OVERLAP = 1.5
+N_LANDMARKS = pipeline.N_LANDMARKS
+K_PATCHES = pipeline.K_PATCHES
 
 
 def train(key, n_frames: int, k: int = K_PATCHES) -> dict:
@@ -37,11 +36,11 @@ def train(key, n_frames: int, k: int = K_PATCHES) -> dict:
     seq = data.hand_training_sequence(k_seq, n_frames)
     hs = data.hand_shape_set(seq, N_LANDMARKS)
     t1 = time.perf_counter()
-    hpdm = models.HPDM.fit(k_fit, hs.shapes, k, OVERLAP, variance=VARIANCE)
+    hpdm = pipeline.fit_hpdm(k_fit, hs.shapes, k)
     t2 = time.perf_counter()
-    b = np.asarray(jax.vmap(lambda x: hpdm.to_params(hpdm.align(x)[0]))(jnp.asarray(hs.shapes)))
-    breaks = np.flatnonzero(np.diff(hs.frame_index) != 1) + 1
-    runs = [r for r in np.split(b, breaks) if len(r) >= 4]
+    every = pipeline.parameter_runs(hpdm, hs.shapes, hs.frame_index, min_length=1)
+    b = np.concatenate(every)
+    runs = [r for r in every if len(r) >= 4]
     return {"hpdm": hpdm, "shapes": hs.shapes, "b": b, "b_sequences": runs,
             "n_shapes": int(len(hs.shapes)), "seconds_data": t1 - t0, "seconds_fit": t2 - t1}
 
@@ -73,25 +72,9 @@ def true_states(hpdm, sil) -> np.ndarray:
 
 def errors(shapes, seq, closed: bool = False) -> np.ndarray:
     """Per-frame contour distance (px) of tracked shapes `(T, N, 2)` to the true outlines."""
-    h = seq.frames.shape[1]
-    return np.array([eval.contour_distance(s, c, closed=closed, height=h)
-                     for s, c in zip(np.asarray(shapes), seq.contours)])
+    return eval.contour_errors(shapes, seq.contours, closed=closed, height=seq.frames.shape[1])
 
 
-def initial_population(hpdm, s0, n: int) -> track.Particles:
-    """`n` particles at the first frame's true state (every tracker starts from the truth)."""
-    s = jnp.broadcast_to(jnp.asarray(s0, jnp.float32), (n, s0.shape[-1]))
-    patch = jax.vmap(hpdm.membership)(s[:, track.POSE_DIM:]).astype(jnp.int32)
-    return track.particles(s, patch)
-
-
-def summary(errs, fitness, changes, threshold: float) -> dict:
-    rec = eval.recovery_frames(errs, changes, threshold)
-    return {"median_error_px": float(np.nanmedian(errs)),
-            "mean_error_px": float(np.nanmean(errs)),
-            "tracked_fraction": eval.tracked_fraction(errs, threshold),
-            "mean_fitness": float(np.nanmean(fitness)),
-            "recovery_frames": [None if np.isnan(r) else int(r) for r in rec],
-            "recovered_fraction": float(np.mean(np.isfinite(rec))) if len(rec) else None,
-            "median_recovery_frames": float(np.nanmedian(rec)) if np.isfinite(rec).any()
-            else None}
+# every tracker starts from the first frame's true state
+initial_population = pipeline.initial_population
+summary = eval.tracking_summary

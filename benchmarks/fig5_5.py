@@ -29,11 +29,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxshape import fit, track
+from jaxshape import fit, pipeline, track
 
 THRESHOLD_PX = 3.0
-POSE_SD = (1.5, 1.5, 0.01, 0.02)
-LIKELIHOOD = {"likelihood": "exponential", "temperature": 0.05}
+POSE_SD = pipeline.POSE_SD
+LIKELIHOOD = pipeline.LIKELIHOOD
 
 
 def sizes(quick: bool) -> dict:

@@ -1,11 +1,19 @@
-"""`jaxshape demo`: the main job on built-in data.
+"""`jaxshape demo`: the main job on built-in data, the thesis's Chapters 4-5 end to end.
 
-Today it reproduces the model comparison of Heap (1998) §3.4.1 on the synthetic 10-landmark
-anglepoise lamp: a linear PDM, the quadratic and cubic polynomial regression PDMs and the
-Cartesian-polar hybrid PDM (the hand-made mapping of Fig 3.1) are fitted to 30 noisy lamp
-photographs' worth of landmarks; their modes of variation and variance
-curves are drawn, and their accuracy and specificity measured on fresh valid lamps.
-Later issues grow it into the full train-and-track job.
+1. Render a continuous training video of a hand making gestures, with smooth and sudden
+   changes (`data.hand_training_sequence`, seeded), and extract its training shapes
+   automatically: silhouette, boundary, 100 equally spaced landmarks (§4.4.4).
+2. Fit an HPDM (global PCA keeping 95% of the variance, then k-means local PCA patches with
+   overlap 1.5; §4.3) and the Markov patch-to-patch dynamics from the consecutive frames
+   (eqs 5.1-5.2).
+3. Render an unseen test video (another key; a sudden shape change about every 30 frames,
+   §5.4) and track it with ASM, Fokker-Planck CONDENSATION, Markov CONDENSATION and the
+   hybrid tracker, all from the state fitted to the first frame's silhouette.
+4. Score every frame against the renderer's true outline (the symmetric contour distance,
+   `eval.contour_distance`) and write to `out`: `tracked.mp4` (the four trackers side by
+   side), `test.mp4` (the raw test video, for `jaxshape track`), `shape_space.png`,
+   `transition_matrix.png`, `tracking.png`, `hpdm.npz`, `dynamics.npz`, `report.md` and
+   `report.json`.
 """
 
 from __future__ import annotations
@@ -16,95 +24,175 @@ import time
 
 from tqdm.auto import tqdm
 
+THRESHOLD_PX = 3.0
+LABELS = {"asm": "ASM", "fokker-planck": "Fokker-Planck CONDENSATION",
+          "markov": "Markov CONDENSATION", "hybrid": "hybrid (CONDENSATION + ASM)"}
+FILES = ("report.md", "report.json", "tracked.mp4", "test.mp4", "shape_space.png",
+         "transition_matrix.png", "tracking.png", "hpdm.npz", "dynamics.npz")
 
-def _fmt(x: float) -> str:
-    return f"{x:.3f}"
+
+def sizes(quick: bool) -> dict:
+    """The demo's sizes: the full run (about 2 minutes on 2 CPU cores) or `quick` (tests)."""
+    if quick:
+        return {"n_train": 240, "n_test": 40, "k": 12, "n_particles": 64,
+                "hybrid_particles": 24, "hybrid_budget": 16}
+    return {"n_train": 800, "n_test": 200, "k": 20, "n_particles": 300,
+            "hybrid_particles": 50, "hybrid_budget": 50}
+
+
+def _fmt(x, digits: int = 2) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def _tiles(frames, records, contours_ok):
+    """The four trackers' annotated frames, 2x2, each labelled."""
+    import cv2
+    import numpy as np
+
+    from .image import annotate
+
+    names = list(records)
+    for t, frame in enumerate(frames):
+        tiles = []
+        for name in names:
+            img = annotate(frame, records[name].shapes[t] if contours_ok[name][t] else None)
+            cv2.putText(img, f"{LABELS[name]}  {t}", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
+                        (255, 255, 0), 1, cv2.LINE_AA)
+            tiles.append(img)
+        yield np.concatenate([np.concatenate(tiles[:2], 1), np.concatenate(tiles[2:], 1)], 0)
 
 
 def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> dict:
-    """Run the demo and write `report.md`, `report.json`, `modes.png`, `variance.png` and one
-    `.npz` per model to `out`. Returns the report as a dict."""
-    import jax
-
-    from . import data, eval, io, models, viz
-
-    if not isinstance(seed, int) or seed < 0:
+    """Run the demo (module docstring) and write its files to `out`. Returns the report."""
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
-    os.makedirs(out, exist_ok=True)
-    t0 = time.perf_counter()
-    n_test, n_spec = (100, 500) if quick else (500, 5000)
-    k_train, k_test, k_spec = jax.random.split(jax.random.key(seed), 3)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"out: expected a folder, got the file {out!r}")
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from . import data, eval, io, pipeline, track, viz
+    from .image import write_video
+
+    t_start = time.perf_counter()
+    sz = sizes(quick)
+    k_train, k_fit, k_test, k_track = jax.random.split(jax.random.key(seed), 4)
+    timings = {}
     steps = tqdm(total=6, desc="jaxshape demo", unit="step")
 
-    train = data.lamp10(k_train, n_examples=30, noise=1.0)
-    test = data.lamp10(k_test, n_examples=n_test, noise=0.0)
-    steps.update()
-    fitted = {
-        "PDM": models.PDM.fit(train.shapes, n_modes=4),
-        "quadratic PRPDM": models.PolynomialPDM.fit(train.shapes, degree=2, n_levels=4),
-        "cubic PRPDM": models.PolynomialPDM.fit(train.shapes, degree=3, n_levels=4),
-        "hybrid PDM": models.HybridPDM.fit(
-            train.shapes, models.HybridMapping.create(10, data.LAMP10_MAPPING), n_modes=4),
-    }
-    steps.update()
-    pdm = fitted["PDM"]
-    rows = {}
-    curves = {}
-    for name, model in fitted.items():
-        curve = eval.variance_captured(model, pdm)
-        curves[name] = curve
-        acc = eval.accuracy(model, test.shapes)
-        spec = eval.specificity(k_spec, model, test.shapes, space=pdm, n_samples=n_spec)
-        rows[name] = {
-            "n_params": int(model.n_params),
-            "variance_captured": [float(c) for c in curve[:6]],
-            "accuracy_percent": float(acc.percent),
-            "specificity_error": float(spec.error),
-        }
-    steps.update()
-    viz.plot_modes(fitted, n_modes=4, edges=data.LAMP10_EDGES, path=os.path.join(out, "modes.png"))
-    viz.plot_variance_curves(curves, path=os.path.join(out, "variance.png"))
-    steps.update()
-    for name, model in fitted.items():
-        io.save(os.path.join(out, name.replace(" ", "_") + ".npz"), model)
+    def done(name, t0):
+        timings[name] = time.perf_counter() - t0
+        steps.update()
+
+    t0 = time.perf_counter()
+    steps.set_postfix_str("rendering the training video")
+    train_seq = data.hand_training_sequence(k_train, sz["n_train"])
+    train_set = data.hand_shape_set(train_seq, pipeline.N_LANDMARKS, progress=True)
+    done("training data", t0)
+
+    t0 = time.perf_counter()
+    steps.set_postfix_str("fitting the HPDM and the Markov dynamics")
+    hpdm = pipeline.fit_hpdm(k_fit, train_set.shapes, sz["k"])
+    every = pipeline.parameter_runs(hpdm, train_set.shapes, train_set.frame_index, 1)
+    runs = [r for r in every if len(r) >= 4]
+    markov = track.MarkovDynamics.fit(hpdm, runs, pose_sd=pipeline.POSE_SD)
+    done("models", t0)
+
+    t0 = time.perf_counter()
+    steps.set_postfix_str("rendering the test video")
+    test_seq = data.hand_test_sequence(k_test, sz["n_test"])
+    test_sil = data.hand_shape_set(test_seq, pipeline.N_LANDMARKS, progress=True).silhouettes
+    if not bool(test_sil.valid[0]):
+        raise RuntimeError("the first test frame's silhouette was not found")  # pragma: no cover
+    s0 = pipeline.initial_state(hpdm, test_sil.landmarks[0])
+    frames = jnp.asarray(test_seq.frames, jnp.float32) / 255.0
+    done("test data", t0)
+
+    records, results = {}, {}
+    keys = dict(zip(pipeline.TRACKERS, jax.random.split(k_track, len(pipeline.TRACKERS))))
+    for name in pipeline.TRACKERS:
+        steps.set_postfix_str(f"tracking: {LABELS[name]}")
+        hybrid = name == "hybrid"
+        rec = pipeline.run_tracker(
+            name, keys[name], hpdm, frames, s0, markov,
+            n_particles=sz["hybrid_particles" if hybrid else "n_particles"],
+            budget=sz["hybrid_budget"])
+        records[name] = rec
+        errs = eval.contour_errors(rec.shapes, test_seq.contours, height=frames.shape[1])
+        s = eval.tracking_summary(errs, rec.fitness, test_seq.changes, THRESHOLD_PX)
+        s.update({"seconds": rec.seconds, "ms_per_frame": 1e3 * rec.seconds / sz["n_test"],
+                  "error_px": [None if not np.isfinite(e) else float(e) for e in errs],
+                  "fitness": [float(f) for f in rec.fitness]})
+        results[name] = s
     steps.update()
 
+    # the model's own floor: each frame's true silhouette fitted by the HPDM
+    valid = np.asarray(test_sil.valid)
+    fitted = jax.jit(jax.vmap(lambda x: track.shapes_of(
+        hpdm, track.state_vector(*hpdm.fit_points(x)[::-1])[None])[0]))(
+        jnp.asarray(np.nan_to_num(test_sil.landmarks), jnp.float32))
+    floor = eval.contour_errors(np.where(valid[:, None, None], np.asarray(fitted), np.nan),
+                                test_seq.contours, height=frames.shape[1])
+
+    t0 = time.perf_counter()
+    steps.set_postfix_str("writing videos, figures and models")
+    os.makedirs(out, exist_ok=True)
+    finite = {n: np.all(np.isfinite(r.shapes), axis=(1, 2)) for n, r in records.items()}
+    write_video(os.path.join(out, "tracked.mp4"), _tiles(test_seq.frames, records, finite),
+                fps=25.0)
+    write_video(os.path.join(out, "test.mp4"), test_seq.frames, fps=25.0)
+    viz.plot_shape_space(hpdm, np.concatenate(every), os.path.join(out, "shape_space.png"))
+    viz.plot_transition_matrix(markov.transition, os.path.join(out, "transition_matrix.png"))
+    viz.plot_tracking({LABELS[n]: r for n, r in results.items()},
+                      os.path.join(out, "tracking.png"), test_seq.changes, THRESHOLD_PX)
+    io.save(os.path.join(out, "hpdm.npz"), hpdm)
+    io.save(os.path.join(out, "dynamics.npz"), markov)
+    done("writing", t0)
+
     report = {
-        "experiment": "Heap (1998) §3.4.1: PDM vs polynomial regression and hybrid PDMs, "
-        "10-landmark lamp",
-        "data": "synthetic anglepoise lamp (jaxshape.data.lamp10), 30 training shapes with "
-        f"1 px landmark noise; {n_test} fresh noise-free lamps as test and ground truth",
-        "seed": seed,
-        "quick": quick,
-        "models": rows,
-        "seconds": time.perf_counter() - t0,
+        "experiment": "Heap (1998) Chapters 4-5: automatic training data, an HPDM and Markov "
+        "dynamics, and four trackers on an unseen hand sequence with sudden shape changes",
+        "data": f"rendered hand videos (jaxshape.data, seed {seed}): {sz['n_train']} training "
+        f"frames, {sz['n_test']} test frames (320x240) with sudden changes at frames "
+        f"{[int(c) for c in test_seq.changes]}",
+        "seed": seed, "quick": quick, "sizes": sz, "threshold_px": THRESHOLD_PX,
+        "training": {"frames": sz["n_train"], "shapes": int(len(train_set.shapes)),
+                     "shape_parameters": int(hpdm.n_params), "patches": int(hpdm.k),
+                     "training_runs": len(runs)},
+        "trackers": results,
+        "model_floor_median_px": float(np.nanmedian(floor)),
+        "timings_seconds": timings,
+        "seconds": time.perf_counter() - t_start,
         "jax_backend": jax.default_backend(),
+        "files": list(FILES),
     }
     lines = [
-        "# jaxshape demo",
-        "",
-        report["experiment"] + ".",
-        "",
-        "Data: " + report["data"] + ".",
-        "",
-        "| model | parameters | variance captured by 1 / 2 / 3 modes | accuracy D̂ (%) "
-        "| specificity error |",
-        "| --- | --- | --- | --- | --- |",
+        "# jaxshape demo", "", report["experiment"] + ".", "", "Data: " + report["data"] + ".",
+        "", f"Training: {report['training']['shapes']} automatically extracted shapes "
+        f"(100 landmarks), an HPDM of {hpdm.k} patches in {hpdm.n_params} global modes, "
+        f"Markov dynamics from {len(runs)} runs of consecutive frames.", "",
+        f"| tracker | frames within {THRESHOLD_PX:g} px | median error (px) | mean fitness "
+        "| changes recovered | ms / frame (compile included) |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
-    for name, r in rows.items():
-        v = r["variance_captured"]
-        lines.append(
-            f"| {name} | {r['n_params']} | {_fmt(v[1])} / {_fmt(v[2])} / {_fmt(v[3])} "
-            f"| {_fmt(r['accuracy_percent'])} | {_fmt(r['specificity_error'])} |"
-        )
+    for name, r in results.items():
+        lines.append(f"| {LABELS[name]} | {_fmt(r['tracked_fraction'])} | "
+                     f"{_fmt(r['median_error_px'])} | {_fmt(r['mean_fitness'], 3)} | "
+                     f"{_fmt(r['recovered_fraction'])} | {_fmt(r['ms_per_frame'], 1)} |")
     lines += [
-        "",
-        "Accuracy: eq. 4.8-4.9 on the test lamps; specificity: eq. 4.10, 90th percentile, in "
-        "the linear PDM's parameter space. Figures: `modes.png` (modes at ±2 s.d., Figs "
-        "3.3-3.5), `variance.png` (Fig 3.6).",
-        "",
-        f"Finished in {report['seconds']:.1f} s on {report['jax_backend']}.",
-        "",
+        "", f"Model floor (each frame's true silhouette fitted by the HPDM): median "
+        f"{report['model_floor_median_px']:.2f} px. Error: the symmetric contour distance to "
+        "the renderer's true outline. Every tracker starts from the HPDM fitted to the first "
+        "frame's silhouette.", "",
+        "Files: `tracked.mp4` (the four trackers), `test.mp4` (the raw test video), "
+        "`shape_space.png`, `transition_matrix.png`, `tracking.png` (per-frame fitness and "
+        "error), `hpdm.npz` and `dynamics.npz` (for `jaxshape track`).", "",
+        "Timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items())
+        + "; trackers: " + ", ".join(f"{LABELS[n]} {r['seconds']:.1f}"
+                                      for n, r in results.items()) + ".", "",
+        f"Finished in {report['seconds']:.1f} s on {report['jax_backend']}.", "",
     ]
     with io.atomic_write(os.path.join(out, "report.json"), "w") as f:
         json.dump(report, f, indent=2)
@@ -113,5 +201,5 @@ def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> 
     steps.update()
     steps.close()
     print("\n".join(lines))
-    print(f"wrote {out}/report.md, report.json, modes.png, variance.png and model files")
+    print(f"wrote {', '.join(FILES)} to {out}/")
     return report

@@ -1,4 +1,5 @@
-"""Figures (matplotlib, Agg backend): modes of variation and variance-captured curves."""
+"""Figures (matplotlib): modes of variation, variance-captured curves, an HPDM's shape space
+with its patches, a transition matrix, and per-frame tracking curves."""
 
 from __future__ import annotations
 
@@ -69,6 +70,86 @@ def plot_variance_curves(curves: dict, path=None, max_modes: int = 10, ylabel=No
     ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def plot_shape_space(hpdm, b, path=None, dims=(0, 1), n_sd: float = 2.0):
+    """An HPDM's shape space in two global modes `dims` (Heap 1998, Figs 4.6-4.8): the
+    training parameters `b` `(E, t)` as dots coloured by their nearest patch, and each patch
+    as the ellipse of its local PCA at `n_sd` s.d. projected onto those modes
+    (`P_i diag(λ_i) P_iᵀ` restricted to `dims`), its origin marked."""
+    plt = _pyplot()
+    b = np.asarray(b, np.float64)
+    i, j = dims
+    p = hpdm.patches
+    origin, axes = np.asarray(p.origin), np.asarray(p.axes)
+    var = np.asarray(p.variances) * np.asarray(p.mask)
+    nearest = np.argmin(((b[:, None, :] - origin[None]) ** 2).sum(-1), axis=1)
+    cmap = plt.get_cmap("tab20")
+    fig, ax = plt.subplots(figsize=(5.5, 4.6))
+    ax.scatter(b[:, i], b[:, j], s=4, c=[cmap(n % 20) for n in nearest], alpha=0.6, lw=0)
+    angle = np.linspace(0.0, 2.0 * np.pi, 80)
+    circle = np.stack([np.cos(angle), np.sin(angle)])
+    for n in range(p.k):
+        cov = (axes[n] * var[n]) @ axes[n].T
+        cov2 = cov[np.ix_((i, j), (i, j))]
+        w, v = np.linalg.eigh(cov2)
+        ring = origin[n, [i, j], None] + n_sd * (v * np.sqrt(np.maximum(w, 0.0))) @ circle
+        ax.plot(ring[0], ring[1], color=cmap(n % 20), lw=1.0)
+        ax.plot(*origin[n, [i, j]], "k+", ms=5)
+    ax.set_xlabel(f"global mode {i + 1}")
+    ax.set_ylabel(f"global mode {j + 1}")
+    ax.set_title(f"shape space: {len(b)} training shapes, {p.k} patches", fontsize=9)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def plot_transition_matrix(transition, path=None):
+    """A patch-to-patch transition matrix `T` (eq 5.2) as an image, rows the source patch."""
+    plt = _pyplot()
+    t = np.asarray(transition)
+    fig, ax = plt.subplots(figsize=(4.8, 4.2))
+    im = ax.imshow(t, cmap="viridis", vmin=0.0, vmax=max(float(t.max()), 1e-12))
+    fig.colorbar(im, ax=ax, label="P(next patch | patch)")
+    ax.set_xlabel("next patch")
+    ax.set_ylabel("patch")
+    ax.set_title(f"Markov transition matrix ({t.shape[0]} patches)", fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def plot_tracking(curves: dict, path=None, changes=(), threshold: float | None = None):
+    """Per-frame curves of several trackers: `curves` maps a tracker's name to a dict with
+    `"fitness"` and optionally `"error_px"` `(T,)`; one panel each, sudden `changes` as grey
+    lines, the error `threshold` dashed."""
+    plt = _pyplot()
+    has_error = any("error_px" in c for c in curves.values())
+    fig, axes = plt.subplots(2 if has_error else 1, 1, figsize=(9, 5.5 if has_error else 3),
+                             sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    for name, c in curves.items():
+        axes[0].plot(np.asarray(c["fitness"]), lw=1, label=name)
+        if has_error and "error_px" in c:
+            axes[1].plot(np.asarray(c["error_px"], np.float64), lw=1, label=name)
+    axes[0].set_ylabel("fitness")
+    if has_error:
+        axes[1].set_ylabel("contour error (px)")
+        if threshold is not None:
+            axes[1].axhline(threshold, color="k", ls="--", lw=0.8)
+    for ax in axes:
+        for c in changes:
+            ax.axvline(c, color="0.85", lw=0.8, zorder=0)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("frame")
+    axes[0].legend(fontsize=8, ncol=4)
     fig.tight_layout()
     if path is not None:
         save_figure(fig, path)

@@ -14,6 +14,8 @@ from ._nearest import nearest_neighbours as nearest_neighbours
 from ._select_k import PatchChoice as PatchChoice
 from ._select_k import select_patches as select_patches
 from ._tracking import contour_distance as contour_distance
+from ._tracking import contour_errors as contour_errors
 from ._tracking import point_to_polyline as point_to_polyline
 from ._tracking import recovery_frames as recovery_frames
 from ._tracking import tracked_fraction as tracked_fraction
+from ._tracking import tracking_summary as tracking_summary

@@ -39,7 +39,7 @@ FORMAT = "jaxshape-model"
 FORMAT_VERSION = 1
 _HEADER = "__header__"
 # Packages whose exported Module classes are registered without being asked.
-_BUILTIN_PACKAGES = ("jaxshape.models", "jaxshape.geometry")
+_BUILTIN_PACKAGES = ("jaxshape.models", "jaxshape.geometry", "jaxshape.track")
 
 _REGISTRY: dict[str, type] = {}
 _NAMES: dict[type, str] = {}
@@ -49,8 +49,9 @@ def register_model_type(cls: type, name: str | None = None) -> type:
     """Let `save` and `load` handle the `eqx.Module` class `cls` (and return it, so it also
     works as a class decorator).
 
-    Classes exported by `jaxshape.models` are registered automatically; register your own
-    model classes, and any Module class nested inside a model, before saving or loading.
+    Classes exported by `jaxshape.models`, `jaxshape.geometry` and `jaxshape.track` (the
+    dynamics) are registered automatically; register your own model classes, and any
+    Module class nested inside a model, before saving or loading.
 
     **Arguments:**
     - `cls`: an `eqx.Module` subclass.

@@ -1,0 +1,176 @@
+"""Train-and-track steps shared by the `jaxshape` commands, the demo and the Chapter 5
+benchmarks: the shape-parameter runs the dynamics learn from, a tracker's starting state
+and population, and one call that runs any of the four trackers over a sequence.
+
+The four trackers (`TRACKERS`), all on the same model and frames:
+
+- `"asm"`: `fit.asm_track`, each frame started from the last (§2.2.3);
+- `"fokker-planck"`: CONDENSATION with the untrained Fokker-Planck dynamics of §5.4 (zero
+  velocity, a Gaussian spread), or the dynamics given when they are a `FokkerPlanck`;
+- `"markov"`: CONDENSATION with the learned patch-to-patch Markov dynamics (eq 5.4);
+- `"hybrid"`: the §5.5 hybrid tracker, CONDENSATION with a shared ASM budget per frame.
+
+Every tracker's output is a `TrackRecord`: per frame the state `(t_x, t_y, log s, θ, b)`,
+the shape in the image, its fitness and its HPDM patch.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import fit, models, track
+from ._validation import check_positive_int
+
+TRACKERS = ("asm", "fokker-planck", "markov", "hybrid")
+# The §4.4.4 / §5.4 hand set-up: 100 equally spaced landmarks, an HPDM of 20 patches on the
+# global PCA keeping 95% of the variance, patch overlap 1.5.
+N_LANDMARKS = 100
+K_PATCHES = 20
+VARIANCE = 0.95
+OVERLAP = 1.5
+# The §5.4-5.5 settings the Chapter 5 benchmarks use (pose noise per frame in px, px,
+# log-scale and radians; a sharp exponential likelihood on the contour fitness).
+POSE_SD = (1.5, 1.5, 0.01, 0.02)
+LIKELIHOOD = {"likelihood": "exponential", "temperature": 0.05}
+
+
+class TrackRecord(NamedTuple):
+    """One tracker's output over `T` frames (NumPy arrays).
+
+    - `states`: `(T, 4 + t)` the estimate's state `(t_x, t_y, log s, θ, b)` (CONDENSATION:
+      the modal particle's).
+    - `shapes`: `(T, N, 2)` the estimate in the image.
+    - `fitness`: `(T,)` its contour fitness.
+    - `patch`: `(T,)` its HPDM patch (`-1` where the model has none).
+    - `seconds`: the wall time of the run, compile included.
+    """
+
+    states: np.ndarray
+    shapes: np.ndarray
+    fitness: np.ndarray
+    patch: np.ndarray
+    seconds: float
+
+
+def fit_hpdm(key, shapes, k: int = K_PATCHES, overlap: float = OVERLAP,
+             variance: float = VARIANCE) -> models.HPDM:
+    """The HPDM of the hand set-up: `models.HPDM.fit(key, shapes, k, overlap,
+    variance=variance)` with the defaults above."""
+    return models.HPDM.fit(key, shapes, k, overlap, variance=variance)
+
+
+def consecutive_runs(frame_index, min_length: int = 4) -> list[np.ndarray]:
+    """Indices into `frame_index` `(E,)` (increasing frame numbers) split into runs of
+    consecutive frames (a missing frame, e.g. a failed silhouette, breaks a run), keeping
+    runs of at least `min_length` frames."""
+    frame_index = np.asarray(frame_index)
+    if frame_index.ndim != 1:
+        raise ValueError(f"frame_index: expected a (E,) array, got shape {frame_index.shape}")
+    min_length = check_positive_int(min_length, "min_length")
+    breaks = np.flatnonzero(np.diff(frame_index) != 1) + 1
+    return [r for r in np.split(np.arange(len(frame_index)), breaks) if len(r) >= min_length]
+
+
+def parameter_runs(model, shapes, frame_index, min_length: int = 4) -> list[np.ndarray]:
+    """The training shapes' parameters `b` in runs of consecutive frames
+    (`consecutive_runs`): the sequences `MarkovDynamics.fit` learns from.
+
+    **Arguments:** `model` (any shape model), `shapes` `(E, N, 2)`, `frame_index` `(E,)`
+    each shape's frame (increasing); `min_length` a positive integer.
+    """
+    shapes = jnp.asarray(shapes, jnp.float32)
+    if shapes.ndim != 3 or np.shape(frame_index) != (shapes.shape[0],):
+        raise ValueError(f"frame_index: expected one frame per shape ({shapes.shape[0]},), got "
+                         f"shape {np.shape(frame_index)}")
+    runs = consecutive_runs(frame_index, min_length)
+    b = np.asarray(jax.vmap(lambda x: model.to_params(model.align(x)[0]))(shapes))
+    return [b[r] for r in runs]
+
+
+def state_runs(model, shapes, frame_index, min_length: int = 4) -> list[np.ndarray]:
+    """The training shapes' state vectors `(t_x, t_y, log s, θ, b)` (`track.state_sequence`)
+    in runs of consecutive frames: the sequences `FokkerPlanck.fit` learns from."""
+    shapes = np.asarray(shapes, np.float32)
+    if shapes.ndim != 3 or np.shape(frame_index) != (shapes.shape[0],):
+        raise ValueError(f"frame_index: expected one frame per shape ({shapes.shape[0]},), got "
+                         f"shape {np.shape(frame_index)}")
+    return [np.asarray(track.state_sequence(model, shapes[r]))
+            for r in consecutive_runs(frame_index, min_length)]
+
+
+def initial_state(model, landmarks) -> np.ndarray:
+    """`(4 + t,)` the state whose model instance best fits image landmarks `(N, 2)` (e.g.
+    the first frame's silhouette): pose and constrained `b` by `fit_points`."""
+    pts = jnp.asarray(landmarks, jnp.float32)
+    if pts.shape != model.mean.shape or not bool(jnp.all(jnp.isfinite(pts))):
+        raise ValueError(f"landmarks: expected finite points of shape {model.mean.shape}, got "
+                         f"shape {pts.shape}")
+    b, pose = model.fit_points(pts)
+    return np.asarray(track.state_vector(pose, b))
+
+
+def initial_population(model, s0, n: int) -> track.Particles:
+    """`n` particles at state `s0` (every tracker starts from the same state), each in the
+    patch of its shape when the model has patches."""
+    n = check_positive_int(n, "n")
+    s = jnp.broadcast_to(jnp.asarray(s0, jnp.float32), (n, np.shape(s0)[-1]))
+    if hasattr(model, "membership"):
+        return track.particles(s, jax.vmap(model.membership)(s[:, track.POSE_DIM:]))
+    return track.particles(s)
+
+
+def make_tracker(name: str, model, dynamics=None, *, n_particles: int = 100, budget: int = 50,
+                 closed: bool = False, pose_sd=POSE_SD, **condensation):
+    """The CONDENSATION tracker called `name` (one of `TRACKERS` but `"asm"`). `dynamics`:
+    the learned `MarkovDynamics` for `"markov"` and `"hybrid"`; for `"fokker-planck"` a
+    `FokkerPlanck` or None (the untrained one, with `pose_sd`)."""
+    opts = {**LIKELIHOOD, "closed": closed, **condensation}
+    if name == "fokker-planck":
+        if not isinstance(dynamics, track.FokkerPlanck):
+            dynamics = track.FokkerPlanck.untrained(model, pose_sd=pose_sd)
+        return track.Condensation(model, dynamics, n_particles=n_particles, **opts)
+    if name not in ("markov", "hybrid"):
+        raise ValueError(f"name: expected one of {TRACKERS[1:]}, got {name!r}")
+    if dynamics is None:
+        raise ValueError(f"dynamics: the {name} tracker needs learned dynamics "
+                         "(MarkovDynamics.fit), got None")
+    if name == "hybrid":
+        return track.hybrid_tracker(model, dynamics, n_particles=n_particles, budget=budget,
+                                    **opts)
+    return track.Condensation(model, dynamics, n_particles=n_particles, **opts)
+
+
+def run_tracker(name: str, key, model, frames, s0, dynamics=None, *, n_particles: int = 100,
+                budget: int = 50, closed: bool = False, **condensation) -> TrackRecord:
+    """Track `frames` `(T, H, W)` (grey, float in [0, 1] or uint8) with the tracker `name`
+    (one of `TRACKERS`) from state `s0`; `key` drives the stochastic trackers. The other
+    arguments go to `make_tracker`. Returns a `TrackRecord`."""
+    if name not in TRACKERS:
+        raise ValueError(f"name: expected one of {TRACKERS}, got {name!r}")
+    frames = jnp.asarray(frames)
+    if frames.ndim != 3 or frames.shape[0] == 0:
+        raise ValueError(f"frames: expected (T, H, W) grey frames with T >= 1, got shape "
+                         f"{frames.shape}")
+    s0 = jnp.asarray(s0, jnp.float32)
+    t0 = time.perf_counter()
+    if name == "asm":
+        res = fit.asm_track(model, frames, track.pose_of(s0), s0[track.POSE_DIM:],
+                            closed=closed)
+        states = track.state_vector(res.pose, res.b)
+        patch = (jax.vmap(model.membership)(res.b) if hasattr(model, "membership")
+                 else jnp.full(frames.shape[:1], -1, jnp.int32))
+        out = (states, res.shape, res.fitness, patch)
+    else:
+        trk = make_tracker(name, model, dynamics, n_particles=n_particles, budget=budget,
+                           closed=closed, **condensation)
+        res = trk.run(key, frames, initial_population(model, s0, n_particles))
+        out = (res.modal_state, res.modal_shape, res.modal_fitness, res.modal_patch)
+    out = jax.block_until_ready(out)
+    seconds = time.perf_counter() - t0
+    states, shapes, fitness, patch = (np.asarray(a) for a in out)
+    return TrackRecord(states, shapes, fitness, patch.astype(np.int64), seconds)

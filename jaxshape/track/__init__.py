@@ -13,6 +13,10 @@
   `baum_welch`, `patch_emissions`, `conditional_samples` (Fig 5.4), `state_sequence`.
 - hybrid tracker (§5.5): `ASMRefiner` (a fixed ASM budget per frame shared in proportion to
   fitness, `allocate`), `hybrid_tracker` (CONDENSATION with that refiner).
+- scale: `run_sequences` (many sequences in one compiled call), `sweep` (settings x trials
+  as one batched computation), `run_stream` (long sequences in chunks, bounded memory),
+  `run_sharded` / `particle_mesh` / `shard_particles` (particles across devices),
+  `initialize_distributed` / `process_share` / `sweep_across_processes` (across processes).
 """
 
 from ._state import POSE_DIM as POSE_DIM
@@ -51,3 +55,15 @@ from ._resample import systematic as systematic
 from ._hybrid import ASMRefiner as ASMRefiner
 from ._hybrid import allocate as allocate
 from ._hybrid import hybrid_tracker as hybrid_tracker
+
+# --- beyond one sequence, one device, one process ---
+# isort: split
+from ._batch import run_sequences as run_sequences
+from ._batch import sweep as sweep
+from ._distributed import initialize_distributed as initialize_distributed
+from ._distributed import process_share as process_share
+from ._distributed import sweep_across_processes as sweep_across_processes
+from ._sharding import particle_mesh as particle_mesh
+from ._sharding import run_sharded as run_sharded
+from ._sharding import shard_particles as shard_particles
+from ._stream import run_stream as run_stream

@@ -170,6 +170,10 @@ class Condensation(eqx.Module):
       and traceable (it runs inside `lax.scan`), and return a population of the same
       shapes and dtypes (it may move `s`, and set `s_prev` and `patch` as it sees fit; it
       should keep `b` in the valid region itself, e.g. through an ASM's own constraint).
+    - `weights_sharding`: None, or a `jax.sharding.Sharding` the log weights are constrained
+      to before resampling (`track.run_sharded` sets it to replicated, so the cumulative
+      weights are summed in the same order as on one device and the same particles are
+      chosen).
       The fitness is then measured again on the refined population and weights it.
       An `eqx.Module` with a `__call__` is the natural form.
     """
@@ -189,6 +193,7 @@ class Condensation(eqx.Module):
     smooth: float = eqx.field(static=True)
     full_strength: float = eqx.field(static=True)
     refiner: Any
+    weights_sharding: Any = eqx.field(static=True)
 
     def __init__(
         self,
@@ -208,6 +213,7 @@ class Condensation(eqx.Module):
         smooth: Any = 1.0,
         full_strength: Any = 0.25,
         refiner: Any = None,
+        weights_sharding: Any = None,
     ):
         if not isinstance(model, AbstractShapeModel):
             raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
@@ -253,6 +259,11 @@ class Condensation(eqx.Module):
             raise ValueError(f"refiner: expected None or a callable (key, model, particles, "
                              f"fitness, image) -> particles, got {type(refiner).__name__}")
         self.refiner = refiner
+        if weights_sharding is not None and not isinstance(weights_sharding,
+                                                           jax.sharding.Sharding):
+            raise ValueError(f"weights_sharding: expected None or a jax.sharding.Sharding, got "
+                             f"{type(weights_sharding).__name__}")
+        self.weights_sharding = weights_sharding
 
     # ---- properties ---------------------------------------------------------------------
 
@@ -304,6 +315,8 @@ class Condensation(eqx.Module):
 
     def _step(self, key, population: Particles, log_weights, image: ASMImage):
         k_resample, k_propagate, k_refine = jax.random.split(key, 3)
+        if self.weights_sharding is not None:  # e.g. replicated, so resampling sums in order
+            log_weights = lax.with_sharding_constraint(log_weights, self.weights_sharding)
         index = _IMPLS[self.resampling](k_resample, log_weights, self.n_particles)
         chosen = jax.tree.map(lambda leaf: leaf[index], population)
         moved = self._constrained(self.dynamics.propagate_many(k_propagate, chosen))

@@ -294,7 +294,8 @@ def track(args) -> int:
     s0 = _init_state(model, frames[0], args)
     rec = pipeline.run_tracker(name, jax.random.key(args.seed), model,
                                jnp.asarray(frames, jnp.float32) / 255.0, s0, dynamics,
-                               n_particles=args.particles, budget=args.budget)
+                               n_particles=args.particles, budget=args.budget,
+                               closed=args.entry == "none")  # a whole outline is closed
     records = _records(rec.states, rec.fitness, rec.patch)
     payload = {"model": str(args.model), "dynamics": args.dynamics, "tracker": name,
                "video": str(args.video), "n_frames": len(records), "seconds": rec.seconds,
@@ -303,7 +304,8 @@ def track(args) -> int:
     paths = [out / "tracked.mp4", out / "track.csv", out / "track.json"]
     with _all_or_nothing(paths):
         shapes = np.asarray(rec.shapes)
-        write_video(paths[0], frames, contours=list(shapes), landmarks=shapes, progress=True)
+        write_video(paths[0], frames, contours=list(shapes), landmarks=shapes,
+                    closed=args.entry == "none", progress=True)
         with io.atomic_write(paths[1], "w") as f:
             f.write(_csv_text(records))
         with io.atomic_write(paths[2], "w") as f:

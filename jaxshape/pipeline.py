@@ -76,6 +76,12 @@ def consecutive_runs(frame_index, min_length: int = 4) -> list[np.ndarray]:
     return [r for r in np.split(np.arange(len(frame_index)), breaks) if len(r) >= min_length]
 
 
+def _check_one_frame_per_shape(shapes, frame_index) -> None:
+    if np.ndim(shapes) != 3 or np.shape(frame_index) != (np.shape(shapes)[0],):
+        raise ValueError(f"frame_index: expected one frame per shape of the (E, N, 2) shapes "
+                         f"{tuple(np.shape(shapes))}, got shape {np.shape(frame_index)}")
+
+
 def parameter_runs(model, shapes, frame_index, min_length: int = 4) -> list[np.ndarray]:
     """The training shapes' parameters `b` in runs of consecutive frames
     (`consecutive_runs`): the sequences `MarkovDynamics.fit` learns from.
@@ -84,9 +90,7 @@ def parameter_runs(model, shapes, frame_index, min_length: int = 4) -> list[np.n
     each shape's frame (increasing); `min_length` a positive integer.
     """
     shapes = jnp.asarray(shapes, jnp.float32)
-    if shapes.ndim != 3 or np.shape(frame_index) != (shapes.shape[0],):
-        raise ValueError(f"frame_index: expected one frame per shape ({shapes.shape[0]},), got "
-                         f"shape {np.shape(frame_index)}")
+    _check_one_frame_per_shape(shapes, frame_index)
     runs = consecutive_runs(frame_index, min_length)
     b = np.asarray(jax.vmap(lambda x: model.to_params(model.align(x)[0]))(shapes))
     return [b[r] for r in runs]
@@ -96,9 +100,7 @@ def state_runs(model, shapes, frame_index, min_length: int = 4) -> list[np.ndarr
     """The training shapes' state vectors `(t_x, t_y, log s, θ, b)` (`track.state_sequence`)
     in runs of consecutive frames: the sequences `FokkerPlanck.fit` learns from."""
     shapes = np.asarray(shapes, np.float32)
-    if shapes.ndim != 3 or np.shape(frame_index) != (shapes.shape[0],):
-        raise ValueError(f"frame_index: expected one frame per shape ({shapes.shape[0]},), got "
-                         f"shape {np.shape(frame_index)}")
+    _check_one_frame_per_shape(shapes, frame_index)
     return [np.asarray(track.state_sequence(model, shapes[r]))
             for r in consecutive_runs(frame_index, min_length)]
 

@@ -34,6 +34,8 @@ def as_float_array(x, name: str):
         np.issubdtype(arr.dtype, np.number) or np.issubdtype(arr.dtype, np.bool_)
     ):
         raise ValueError(f"{name}: expected a numeric array, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.complexfloating):
+        raise ValueError(f"{name}: expected a real numeric array, got dtype {arr.dtype}")
     if not np.issubdtype(arr.dtype, np.floating):
         arr = arr.astype(np.float32)
     return jnp.asarray(arr)
@@ -69,6 +71,13 @@ def check_points(x, name: str, *, rank: int, dims=(2, 3), n_landmarks: int | Non
         )
     check_finite(x, name)
     return x
+
+
+def check_shape(x, shape: tuple, name: str, what: str = "") -> None:
+    """A static shape check (free under `jit`: shapes are known at trace time)."""
+    got = tuple(np.shape(x))
+    if got != tuple(shape):
+        raise ValueError(f"{name}: expected {what}shape {tuple(shape)}, got shape {got}")
 
 
 def check_weights(w, name: str, n: int):

@@ -139,8 +139,8 @@ def make_tracker(name: str, model, dynamics=None, *, n_particles: int = 100, bud
     if name not in ("markov", "hybrid"):
         raise ValueError(f"name: expected one of {TRACKERS[1:]}, got {name!r}")
     if dynamics is None:
-        raise ValueError(f"dynamics: the {name} tracker needs learned dynamics "
-                         "(MarkovDynamics.fit), got None")
+        raise ValueError(f"dynamics: expected learned dynamics (MarkovDynamics.fit) for the "
+                         f"{name} tracker, got None")
     if name == "hybrid":
         return track.hybrid_tracker(model, dynamics, n_particles=n_particles, budget=budget,
                                     **opts)

@@ -477,9 +477,9 @@ def test_tracker_bad_input(scene, runs):
         tracker.run(0, frames)
     with pytest.raises(ValueError, match="key:"):
         tracker.init(np.zeros(3), (0, 0), 1)
-    with pytest.raises(ValueError, match="particles.s:"):
+    with pytest.raises(ValueError, match="init.s:"):
         tracker.run(key, frames, track.particles(jnp.zeros((P + 1, 6))))
-    with pytest.raises(ValueError, match="particles:"):
+    with pytest.raises(ValueError, match="init:"):
         tracker.run(key, frames, jnp.zeros((P, 6)))
     with pytest.raises(ValueError, match="log_weights:"):
         tracker.run(key, frames, runs["init"], log_weights=np.zeros(3))

@@ -156,7 +156,7 @@ def test_membership_and_traversal(circle_hpdm):
 
 def test_hpdm_rejects_bad_input(circle):
     shapes = as_shapes(circle.train)
-    with pytest.raises(ValueError, match="k: asked for 700 patches"):
+    with pytest.raises(ValueError, match="k: expected at most one patch .* got k = 700"):
         models.HPDM.fit(jax.random.key(0), shapes, k=700, align=False)
     with pytest.raises(ValueError, match="method: expected one of"):
         models.HPDM.fit(jax.random.key(0), shapes, method="fast", align=False)

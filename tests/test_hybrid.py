@@ -159,7 +159,7 @@ def test_hybrid_pdm_3d_round_trips_shapes(getkey):
 
 
 def test_hybrid_fit_rejects_bad_input(lamp):
-    with pytest.raises(ValueError, match="mapping: built for 10 landmarks"):
+    with pytest.raises(ValueError, match="mapping: expected .* got one built for 10 landmarks"):
         models.HybridPDM.fit(lamp.shapes[:, :8], LAMP_MAPPING)
     with pytest.raises(ValueError, match="mapping: expected a HybridMapping"):
         models.HybridPDM.fit(lamp.shapes, data.LAMP10_MAPPING)

@@ -447,7 +447,7 @@ def test_load_rejects_bad_files(getkey, tmp_path):
     _rewrite(good, bad, header=_set("fields", "inner", "type", "NoSuchInner"))
     check("unknown model type 'NoSuchInner' at field inner")
     _rewrite(good, bad)
-    check("holds a model of type Toy, expected Inner", expected_type=Inner)
+    check("expected_type: expected Inner, got .* holding a model of type Toy", expected_type=Inner)
     check("expected 'Inner'", expected_type="Inner")
     _rewrite(good, bad, drop=["inner/weights"])
     check("missing array 'inner/weights'")

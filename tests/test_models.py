@@ -82,7 +82,7 @@ def test_constraints(getkey):
     [
         (dict(variance=0.0), "variance: expected a fraction in"),
         (dict(variance=1.5), "variance: expected a fraction in"),
-        (dict(n_modes=100), "n_modes: asked for 100 modes"),
+        (dict(n_modes=100), "n_modes: expected at most .* got 100"),
         (dict(n_modes=0), "n_modes: expected an integer"),
         (dict(limit="sphere"), "limit: expected one of"),
     ],
@@ -145,7 +145,7 @@ def test_prpdm_rejects_bad_options(getkey):
     shapes = arc_shapes(getkey(), e=10)
     with pytest.raises(ValueError, match="degree: expected an integer"):
         m.PolynomialPDM.fit(shapes, degree=0)
-    with pytest.raises(ValueError, match="n_levels: asked for 50 levels"):
+    with pytest.raises(ValueError, match="n_levels: expected at most .* got 50"):
         m.PolynomialPDM.fit(shapes, n_levels=50)
     with pytest.raises(ValueError, match="shapes: a degree-5 regression needs"):
         m.PolynomialPDM.fit(shapes[:5], degree=5)

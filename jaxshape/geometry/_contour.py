@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
+
+from .._validation import check_positive_int
 
 
 def signed_area(points: Float[Array, "N 2"]) -> Float[Array, ""]:
@@ -83,6 +86,10 @@ def resample_polyline(
     its last vertex, spacing `L / (n - 1)`. Repeated vertices (zero-length segments) are fine.
     `n_points` is static (a Python int).
     """
+    n_points = check_positive_int(n_points, "n_points")
+    if np.ndim(points) != 2 or np.shape(points)[0] < 1:
+        raise ValueError(f"points: expected a polyline of shape (M, d) with M >= 1, got shape "
+                         f"{np.shape(points)}")
     pts = jnp.concatenate([points, points[:1]]) if closed else points
     seg = jnp.linalg.norm(pts[1:] - pts[:-1], axis=-1)
     cum = jnp.concatenate([jnp.zeros(1, seg.dtype), jnp.cumsum(seg)])

@@ -11,7 +11,10 @@ import abc
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
+
+from .._validation import ArrayIn, check_shape
 
 
 class AbstractSimilarity(eqx.Module):
@@ -136,9 +139,9 @@ def _weighted_centroid(points, w):
 
 
 def estimate_similarity(
-    source: Float[Array, "N d"],
-    target: Float[Array, "N d"],
-    weights: Float[Array, " N"] | None = None,
+    source: ArrayIn,
+    target: ArrayIn,
+    weights: ArrayIn | None = None,
 ) -> Similarity2D | Similarity3D:
     """The similarity `T` minimising `Σ_i w_i |T(source_i) - target_i|²` in closed form.
 
@@ -155,6 +158,12 @@ def estimate_similarity(
 
     **Returns:** a `Similarity2D` or `Similarity3D`.
     """
+    if np.ndim(source) != 2 or np.shape(source)[1] not in (2, 3):
+        raise ValueError(f"source: expected points of shape (N, 2) or (N, 3), got shape "
+                         f"{np.shape(source)}")
+    check_shape(target, np.shape(source), "target", "the source's ")
+    if weights is not None:
+        check_shape(weights, np.shape(source)[:1], "weights", "one weight per landmark, ")
     n, d = source.shape
     w = jnp.ones(n, dtype=source.dtype) if weights is None else weights.astype(source.dtype)
     mu_s = _weighted_centroid(source, w)

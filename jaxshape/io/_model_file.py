@@ -404,7 +404,10 @@ def load(path: str | os.PathLike, expected_type: type | str | None = None):
         else:
             ok, wanted = issubclass(cls, expected_type), expected_type.__name__
         if not ok:
-            raise ValueError(f"{path}: holds a model of type {model_type}, expected {wanted}")
+            raise ValueError(
+                f"expected_type: expected {wanted}, got {path} holding a model of type "
+                f"{model_type}"
+            )
 
     used: set[str] = set()
     entry = {"kind": "module", "type": model_type, "fields": header.get("fields")}

@@ -86,7 +86,9 @@ class ConstraintSurface(AbstractShapeModel):
         e = aligned.shape[0]
         k = max(1, e // 10) if k is None else check_positive_int(k, "k")
         if k > e:
-            raise ValueError(f"k: asked for {k} patches but there are only {e} training shapes")
+            raise ValueError(
+                f"k: expected at most one patch per training shape ({e} shapes), got k = {k}"
+            )
         frac = 1.0 if space == "shape" else variance
         global_pdm = PDM.fit(aligned, frac, align=False, weights=weights)
         b = batch_to_params(global_pdm, aligned)

@@ -162,7 +162,9 @@ class HPDM(AbstractShapeModel):
         e = aligned.shape[0]
         k = max(1, e // 10) if k is None else check_positive_int(k, "k")
         if k > e:
-            raise ValueError(f"k: asked for {k} patches but there are only {e} training shapes")
+            raise ValueError(
+                f"k: expected at most one patch per training shape ({e} shapes), got k = {k}"
+            )
         global_pdm = PDM.fit(aligned, variance, n_modes=n_modes, align=False, weights=weights)
         b = batch_to_params(global_pdm, aligned)
         if patch_learner == "kmeans":

@@ -7,7 +7,7 @@ import jax
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._validation import ArrayIn, check_points
+from .._validation import ArrayIn, check_points, check_shape
 from ._base import AbstractShapeModel
 from ._mapping import CARTESIAN, HybridMapping
 from ._pdm import PDM, prepare_shapes
@@ -90,8 +90,8 @@ class HybridPDM(AbstractShapeModel):
         e, n, d = shapes.shape
         if (n, d) != (mapping.n_landmarks, mapping.dim):
             raise ValueError(
-                f"mapping: built for {mapping.n_landmarks} landmarks in {mapping.dim}D, but the "
-                f"shapes have {n} landmarks in {d}D"
+                f"mapping: expected a mapping for the shapes' {n} landmarks in {d}D, got one "
+                f"built for {mapping.n_landmarks} landmarks in {mapping.dim}D"
             )
         if isinstance(weights, str):
             if weights != "cartesian":
@@ -122,6 +122,7 @@ class HybridPDM(AbstractShapeModel):
         return self.linear.eigenvalues
 
     def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
+        check_shape(x, self.mean.shape, "x", "one model-frame shape of ")
         return self.linear.to_params(self.mapping.forward(x))
 
     def from_params(self, b: Float[Array, " t"]) -> Float[Array, "N d"]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._validation import ArrayIn
+from .._validation import ArrayIn, check_shape
 from ._base import AbstractShapeModel
 from ._pdm import prepare_shapes
 
@@ -52,9 +52,11 @@ class NearestExample(AbstractShapeModel):
         return jnp.std(self.examples, axis=0)
 
     def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " D"]:
+        check_shape(x, self.mean.shape, "x", "one model-frame shape of ")
         return (x - self.mean).reshape(-1)
 
     def from_params(self, b: Float[Array, " D"]) -> Float[Array, "N d"]:
+        check_shape(b, (self.n_params,), "b", "one parameter vector of ")
         return self.mean + b.reshape(self.mean.shape)
 
     def constrain(self, b: Float[Array, " D"]) -> Float[Array, " D"]:

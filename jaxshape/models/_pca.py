@@ -8,6 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._validation import ArrayIn, check_finite
+
 
 class PCA(NamedTuple):
     """A PCA of rows of `data`.
@@ -23,10 +25,17 @@ class PCA(NamedTuple):
     variances: Float[Array, " K"]
 
 
-def pca(data: Float[Array, "E D"]) -> PCA:
+def pca(data: ArrayIn) -> PCA:
     """PCA by SVD of the centred data, in float64 NumPy (fitting is offline; the fitted
     arrays come back as float32 JAX arrays). Keeps `min(E - 1, D)` components."""
-    x = np.asarray(data, dtype=np.float64)
+    try:
+        x = np.asarray(data, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"data: expected a numeric (E, D) array, got {type(data).__name__}") \
+            from None
+    if x.ndim != 2 or x.shape[0] < 1:
+        raise ValueError(f"data: expected an array of shape (E, D) with E >= 1, got {x.shape}")
+    check_finite(x, "data")
     e, d = x.shape
     mean = x.mean(axis=0)
     _, sing, vt = np.linalg.svd(x - mean, full_matrices=False)

@@ -11,6 +11,7 @@ from .._validation import (
     check_points,
     check_positive_float,
     check_positive_int,
+    check_shape,
     check_weights,
 )
 from ..geometry import procrustes
@@ -124,8 +125,8 @@ class PDM(AbstractShapeModel):
             n_modes = check_positive_int(n_modes, "n_modes")
             if n_modes > max_modes:
                 raise ValueError(
-                    f"n_modes: asked for {n_modes} modes but {e} examples of {n}x{d} coordinates "
-                    f"give at most {max_modes}; use fewer modes or more examples"
+                    f"n_modes: expected at most {max_modes} modes ({e} examples of {n}x{d} "
+                    f"coordinates), got {n_modes}; use fewer modes or more examples"
                 )
         result = pca(aligned.reshape(e, n * d))
         t = n_modes if n_modes is not None else n_modes_for_variance(result.variances, variance)
@@ -154,10 +155,12 @@ class PDM(AbstractShapeModel):
 
     def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
         """`b = Pᵀ (x - x̄)`: the least-squares parameters of a model-frame shape."""
+        check_shape(x, self.mean.shape, "x", "one model-frame shape of ")
         return self.modes.T @ (x - self.mean).reshape(-1)
 
     def from_params(self, b: Float[Array, " t"]) -> Float[Array, "N d"]:
         """`x = x̄ + P b` (eq. 2.2)."""
+        check_shape(b, (self.n_params,), "b", "one parameter vector of ")
         return self.mean + (self.modes @ b).reshape(self.mean.shape)
 
     def constrain(self, b: Float[Array, " t"]) -> Float[Array, " t"]:

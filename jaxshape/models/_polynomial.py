@@ -9,7 +9,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from .._validation import ArrayIn, check_positive_float, check_positive_int
+from .._validation import ArrayIn, check_positive_float, check_positive_int, check_shape
 from ._base import AbstractShapeModel
 from ._pdm import PDM, check_variance_fraction, prepare_shapes
 
@@ -107,8 +107,8 @@ class PolynomialPDM(AbstractShapeModel):
             n_levels = check_positive_int(n_levels, "n_levels")
             if n_levels > t:
                 raise ValueError(
-                    f"n_levels: asked for {n_levels} levels but the underlying PDM has only {t} "
-                    f"modes ({e} examples); use fewer levels or more examples"
+                    f"n_levels: expected at most the underlying PDM's {t} modes ({e} examples), "
+                    f"got {n_levels}; use fewer levels or more examples"
                 )
         if e < degree + 2:
             raise ValueError(
@@ -170,6 +170,7 @@ class PolynomialPDM(AbstractShapeModel):
         return s @ self.directions + jnp.einsum("mk,mkt->t", powers, self.coefficients)
 
     def from_params(self, b: Float[Array, " M"]) -> Float[Array, "N d"]:
+        check_shape(b, (self.n_params,), "b", "one parameter vector of ")
         return self.pdm.from_params(self.pdm_params(b))
 
     def _greedy(self, c):

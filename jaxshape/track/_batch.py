@@ -71,14 +71,14 @@ def run_sequences(
         raise ValueError(f"init: expected a jaxshape.track.Particles population, got "
                          f"{type(init).__name__}")
     if jnp.ndim(init.s) == 2:
-        tracker._check_population(init, jnp.zeros((p,), jnp.float32))
+        tracker._check_population(init, jnp.zeros((p,), jnp.float32), "init")
         init = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (s,) + jnp.shape(leaf)), init)
     elif jnp.shape(init.s)[:1] != (s,):
         raise ValueError(f"init: expected populations with a leading axis S = {s}, got "
                          f"init.s of shape {tuple(jnp.shape(init.s))}")
     else:
         tracker._check_population(jax.tree.map(lambda leaf: leaf[0], init),
-                                  jnp.zeros((p,), jnp.float32))
+                                  jnp.zeros((p,), jnp.float32), "init")
     if log_weights is None:
         log_weights = jnp.zeros((s, p), jnp.float32)
     log_weights = jnp.broadcast_to(jnp.asarray(log_weights, jnp.float32), (s, p))

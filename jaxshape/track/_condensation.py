@@ -453,26 +453,26 @@ class Condensation(eqx.Module):
             init = self.init(k_init, half, half)
         if log_weights is None:
             log_weights = jnp.zeros((self.n_particles,), jnp.float32)
-        self._check_population(init, log_weights)
+        self._check_population(init, log_weights, "init")
         return _run_jit(self, k_frames, frames, init, jnp.asarray(log_weights, jnp.float32),
                         bool(keep_populations))
 
-    def _check_population(self, particles, log_weights):
+    def _check_population(self, particles, log_weights, name: str = "particles"):
         p, d = self.n_particles, self.dim
         if not isinstance(particles, Particles):
-            raise ValueError(f"particles: expected a jaxshape.track.Particles population, got "
+            raise ValueError(f"{name}: expected a jaxshape.track.Particles population, got "
                              f"{type(particles).__name__}")
-        for name in ("s", "s_prev"):
-            leaf = getattr(particles, name)
+        for field in ("s", "s_prev"):
+            leaf = getattr(particles, field)
             if jnp.shape(leaf) != (p, d):
-                raise ValueError(f"particles.{name}: expected shape {(p, d)} (n_particles, "
+                raise ValueError(f"{name}.{field}: expected shape {(p, d)} (n_particles, "
                                  f"4 + n_params), got {tuple(jnp.shape(leaf))}")
-            check_finite(leaf, f"particles.{name}")
+            check_finite(leaf, f"{name}.{field}")
         if jnp.shape(particles.patch) != (p,):
-            raise ValueError(f"particles.patch: expected shape {(p,)}, got "
+            raise ValueError(f"{name}.patch: expected shape {(p,)}, got "
                              f"{tuple(jnp.shape(particles.patch))}")
         if not jnp.issubdtype(jnp.result_type(particles.patch), jnp.integer):
-            raise ValueError(f"particles.patch: expected integers, got dtype "
+            raise ValueError(f"{name}.patch: expected integers, got dtype "
                              f"{jnp.result_type(particles.patch)}")
         lw = as_float_array(log_weights, "log_weights")
         if lw.shape != (p,):

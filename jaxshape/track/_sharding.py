@@ -83,7 +83,7 @@ def run_sharded(
     p = tracker.n_particles
     if log_weights is None:
         log_weights = jnp.zeros((p,), jnp.float32)
-    tracker._check_population(init, log_weights)
+    tracker._check_population(init, log_weights, "init")
     # resample from replicated weights: the cumulative sums then run in one device's order
     tracker = dataclasses.replace(tracker, weights_sharding=NamedSharding(mesh, P()))
     init = shard_particles(init, mesh)

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
+from .._validation import as_float_array, check_finite, check_shape
 from ..geometry import Similarity2D
 
 POSE_DIM = 4
@@ -80,9 +81,17 @@ def shapes_of(model, s: Float[Array, "*P d"]) -> Float[Array, "*P N 2"]:
 
 
 def particles(s: Float[Array, "*P d"], patch: Int[Array, "*P"] | None = None) -> Particles:
-    """A population at rest (`s_prev = s`), with `patch` (default `-1`: none)."""
+    """A population at rest (`s_prev = s`), with `patch` (default `-1`: none).
+
+    `s` must be finite and at least 1-D (its last axis is the state); `patch`, when given,
+    has `s`'s shape without that axis."""
+    s = as_float_array(s, "s")
+    if s.ndim < 1 or s.shape[-1] < 1:
+        raise ValueError(f"s: expected states of shape (..., d) with d >= 1, got {s.shape}")
+    check_finite(s, "s")
     if patch is None:
         patch = jnp.full(s.shape[:-1], -1, jnp.int32)
+    check_shape(patch, s.shape[:-1], "patch", "one patch index per state, ")
     return Particles(s, s, jnp.asarray(patch, jnp.int32))
 
 

@@ -5,7 +5,8 @@ Each case calls one public entry point with one thing wrong. A case passes when 
 raises `ValueError` (or a subclass) whose message names `argument` and, for array and
 number arguments, says what was expected and what came (`expected ... got ...`). File
 cases name the file instead, and a missing file may raise `FileNotFoundError` naming it.
-The fixtures are small and built once.
+Command-line cases run `jaxshape.cli.main` in this process: they pass when it exits with
+code 1 and its message names the option (or file). The fixtures are small and built once.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ class Case(NamedTuple):
     argument: str
     what: str
     call: Callable[[], object]
-    file_case: bool = False
+    names_only: bool = False
 
 
 def verdict(case: Case) -> tuple[bool, str]:
@@ -36,11 +37,11 @@ def verdict(case: Case) -> tuple[bool, str]:
         case.call()
     except (ValueError, FileNotFoundError) as exc:
         msg = str(exc)
-        if isinstance(exc, FileNotFoundError) and not case.file_case:
+        if isinstance(exc, FileNotFoundError) and not case.names_only:
             return False, f"FileNotFoundError for a non-file argument: {msg}"
         if case.argument not in msg:
             return False, f"message does not name {case.argument!r}: {msg}"
-        if not case.file_case and not ("expected" in msg and "got" in msg):
+        if not case.names_only and not ("expected" in msg and "got" in msg):
             return False, f"message lacks 'expected ... got ...': {msg}"
         return True, msg
     except Exception as exc:  # noqa: BLE001 - anything but a ValueError is a failure here
@@ -102,6 +103,31 @@ class Fixtures:
         io.save(path, self.pdm)
         return path
 
+    @functools.cached_property
+    def pts_folder(self) -> str:
+        from jaxshape import io
+
+        folder = os.path.join(self.folder, "pts")
+        os.makedirs(folder, exist_ok=True)
+        for i, shape in enumerate(self.lamp):
+            io.write_pts(os.path.join(folder, f"lamp{i:02d}.pts"), shape)
+        return folder
+
+    @functools.cached_property
+    def video(self) -> str:
+        from jaxshape import image
+
+        path = os.path.join(self.folder, "tiny.mp4")
+        frames = np.zeros((3, 48, 64), np.uint8)
+        frames[:, 10:40, 20:44] = 200
+        image.write_video(path, list(frames), fps=10)
+        return path
+
+    def empty_folder(self, name: str) -> str:
+        path = os.path.join(self.folder, name)
+        os.makedirs(path, exist_ok=True)
+        return path
+
     def model_bytes(self) -> bytes:
         with open(self.model_file, "rb") as f:
             return f.read()
@@ -126,6 +152,22 @@ class Fixtures:
         return dst
 
 
+def cli(argv: list[str]) -> None:
+    """Run `jaxshape ARGV` here; an exit code of 1 becomes a `ValueError` carrying its message
+    (so `verdict` judges it like any other case); another code is an `AssertionError`."""
+    import contextlib
+    import io as _io
+
+    from jaxshape.cli import main
+
+    err = _io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(_io.StringIO()):
+        code = main(argv)
+    if code == 1:
+        raise ValueError(err.getvalue())
+    raise AssertionError(f"jaxshape {' '.join(argv)} exited with {code}, not 1")
+
+
 def _set(d: dict, path: tuple, value):
     for p in path[:-1]:
         d = d[p]
@@ -142,14 +184,16 @@ def cases(fx: Fixtures) -> list[Case]:
     key = jax.random.key(0)
     c = []
 
-    def add(layer, entry, argument, what, call, file_case=False):
-        c.append(Case(layer, entry, argument, what, call, file_case))
+    def add(layer, entry, argument, what, call, names_only=False):
+        c.append(Case(layer, entry, argument, what, call, names_only))
 
     # geometry
     add("geometry", "procrustes", "shapes", "one shape where a set is needed",
         lambda: geometry.procrustes(lamp()[0]))
     add("geometry", "procrustes", "shapes", "a NaN coordinate",
         lambda: geometry.procrustes(nan_lamp()))
+    add("geometry", "procrustes", "shapes", "one example with every landmark at one point",
+        lambda: geometry.procrustes(np.where(np.arange(30)[:, None, None] == 3, 7.0, lamp())))
     add("geometry", "procrustes", "weights", "one weight too few",
         lambda: geometry.procrustes(lamp(), np.ones(lamp().shape[1] - 1)))
     add("geometry", "procrustes", "scale", "an unknown scale option",
@@ -217,6 +261,11 @@ def cases(fx: Fixtures) -> list[Case]:
         lambda: image.fitness(np.zeros((64, 80), np.complex64), lamp()[0]))
     add("image", "edge_image", "image", "a rank-1 array",
         lambda: image.edge_image(np.zeros(64, np.float32)))
+    add("image", "edge_image", "image", "an infinite pixel",
+        lambda: image.edge_image(np.where(np.eye(64, 80) > 0, np.inf, fx.image)))
+    add("fit", "asm_track", "frames", "a NaN pixel in one frame",
+        lambda: fit.asm_track(fx.pdm, np.stack([fx.image, np.full_like(fx.image, np.nan)]),
+                              fx.pose))
     add("image", "edge_image", "sigma", "a negative blur",
         lambda: image.edge_image(fx.image, sigma=-1.0))
     add("image", "render_shape", "size", "a negative size",
@@ -333,7 +382,45 @@ def cases(fx: Fixtures) -> list[Case]:
         lambda: pipeline.make_tracker("kalman", fx.pdm))
     add("pipeline", "make_tracker", "dynamics", "the Markov tracker without dynamics",
         lambda: pipeline.make_tracker("markov", fx.hpdm))
+    # command line (names_only: the message names the option or file)
+    out = lambda name: os.path.join(fx.folder, name)  # noqa: E731
+    add("cli", "train", "--video", "a missing video",
+        lambda: cli(["train", "--video", out("none.mp4"), "--out", out("m1.npz")]), True)
+    add("cli", "train", "exactly one of", "two inputs at once",
+        lambda: cli(["train", "--video", fx.video, "--pts", fx.pts_folder, "--out",
+                     out("m2.npz")]), True)
+    add("cli", "train", "no .pts files", "an empty folder",
+        lambda: cli(["train", "--pts", fx.empty_folder("empty"), "--out", out("m3.npz")]),
+        True)
+    add("cli", "train", "--out", "an output folder that does not exist",
+        lambda: cli(["train", "--pts", fx.pts_folder, "--out", out("no/such/m.npz")]), True)
+    add("cli", "train", "--patches", "more patches than shapes",
+        lambda: cli(["train", "--pts", fx.pts_folder, "--type", "hpdm", "--patches", "99",
+                     "--out", out("m4.npz")]), True)
+    add("cli", "track", "--model", "random bytes as the model",
+        lambda: cli(["track", "--model", fx.write("junk.npz", os.urandom(300)), "--video",
+                     fx.video, "--out", out("t1")]), True)
+    add("cli", "track", "--particles", "zero particles",
+        lambda: cli(["track", "--model", fx.model_file, "--video", fx.video, "--out",
+                     out("t2"), "--particles", "0"]), True)
+    add("cli", "track", "--init-pose", "a pose with a word in it",
+        lambda: cli(["track", "--model", fx.model_file, "--video", fx.video, "--out",
+                     out("t3"), "--init-pose", "1,2,zero,0"]), True)
+    add("cli", "evaluate", "landmarks", "shapes with another landmark count",
+        lambda: cli(["evaluate", "--model", fx.model_file, "--pts",
+                     _other_landmarks(fx)]), True)
+    add("cli", "reproduce", "unknown experiment", "an unknown experiment id",
+        lambda: cli(["reproduce", "fig9_9", "--out", out("r")]), True)
     return c
+
+
+def _other_landmarks(fx) -> str:
+    from jaxshape import io
+
+    folder = fx.empty_folder("pts9")
+    for i, shape in enumerate(fx.lamp[:5]):
+        io.write_pts(os.path.join(folder, f"s{i}.pts"), shape[:9])
+    return folder
 
 
 def run_all(folder: str | None = None) -> list[tuple[Case, bool, str]]:

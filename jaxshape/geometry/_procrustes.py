@@ -26,6 +26,7 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from .._validation import (
@@ -34,6 +35,7 @@ from .._validation import (
     check_positive_float,
     check_positive_int,
     check_weights,
+    is_tracer,
 )
 from ._similarity import AbstractSimilarity, Similarity2D, Similarity3D, estimate_similarity
 
@@ -178,9 +180,25 @@ def procrustes(
         raise ValueError(f"reference: expected an example index in [0, {e}), got {reference!r}")
     tol = check_positive_float(tol, "tol")
     max_iter = check_positive_int(max_iter, "max_iter")
+    _check_spread(shapes, w)
     aligned, mean, poses, _ = _gpa(shapes, w.astype(shapes.dtype), reference, tol, max_iter,
                                    scale == "mean", bool(tangent))
     return ProcrustesResult(aligned, mean, poses)
+
+
+def _check_spread(shapes, w) -> None:
+    """Reject examples whose (weighted) landmarks all sit at one point: such a shape has no
+    size or orientation to align, and is almost always a failed annotation or extraction."""
+    if is_tracer(shapes) or is_tracer(w):
+        return
+    x, wn = np.asarray(shapes, np.float64), np.asarray(w, np.float64)
+    c = np.einsum("n,end->ed", wn, x) / wn.sum()
+    size = np.sqrt(np.einsum("n,en->e", wn, ((x - c[:, None]) ** 2).sum(-1)))
+    flat = np.flatnonzero(size <= 1e-9 * max(float(size.max()), 1e-30))
+    if flat.size:
+        raise ValueError(f"shapes: expected every example's landmarks to be spread out, got "
+                         f"example(s) {flat[:10].tolist()} with all (weighted) landmarks at "
+                         f"one point")
 
 
 def landmark_weights(shapes: ArrayIn) -> Float[Array, " N"]:

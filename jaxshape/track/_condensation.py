@@ -170,6 +170,15 @@ class Condensation(eqx.Module):
       and traceable (it runs inside `lax.scan`), and return a population of the same
       shapes and dtypes (it may move `s`, and set `s_prev` and `patch` as it sees fit; it
       should keep `b` in the valid region itself, e.g. through an ASM's own constraint).
+    - `reseed` (0.0): the fraction of the population drawn afresh every frame from the prior
+      over the whole frame (translation uniform over it, scale in `scale_range`, angle in
+      `DEFAULT_ANGLE`, `b` from the model's prior) instead of being resampled: the other
+      `P - round(reseed P)` are resampled as usual. A small fraction (0.05) lets the tracker
+      find an object that left the image and came back, or one it lost.
+    - `confine` (False): after propagation, clamp each particle's translation to the frame
+      and its scale to `scale_range`, so a population with nothing to follow (blank frames,
+      the object gone) diffuses inside the frame instead of drifting away without bound.
+    - `scale_range` (`DEFAULT_SCALE`): `(low, high)` scales for `reseed` and `confine`.
     - `weights_sharding`: None, or a `jax.sharding.Sharding` the log weights are constrained
       to before resampling (`track.run_sharded` sets it to replicated, so the cumulative
       weights are summed in the same order as on one device and the same particles are
@@ -194,6 +203,9 @@ class Condensation(eqx.Module):
     full_strength: float = eqx.field(static=True)
     refiner: Any
     weights_sharding: Any = eqx.field(static=True)
+    reseed: float = eqx.field(static=True)
+    confine: bool = eqx.field(static=True)
+    scale_range: tuple[float, float] = eqx.field(static=True)
 
     def __init__(
         self,
@@ -214,6 +226,9 @@ class Condensation(eqx.Module):
         full_strength: Any = 0.25,
         refiner: Any = None,
         weights_sharding: Any = None,
+        reseed: Any = 0.0,
+        confine: bool = False,
+        scale_range: Any = DEFAULT_SCALE,
     ):
         if not isinstance(model, AbstractShapeModel):
             raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
@@ -264,6 +279,12 @@ class Condensation(eqx.Module):
             raise ValueError(f"weights_sharding: expected None or a jax.sharding.Sharding, got "
                              f"{type(weights_sharding).__name__}")
         self.weights_sharding = weights_sharding
+        reseed = check_positive_float(reseed, "reseed", allow_zero=True)
+        if reseed >= 1.0:
+            raise ValueError(f"reseed: expected a fraction in [0, 1), got {reseed!r}")
+        self.reseed = reseed
+        self.confine = bool(confine)
+        self.scale_range = _pair(scale_range, "scale_range", positive=True)
 
     # ---- properties ---------------------------------------------------------------------
 
@@ -271,6 +292,11 @@ class Condensation(eqx.Module):
     def dim(self) -> int:
         """`d = 4 + t`, the state's dimension."""
         return POSE_DIM + self.model.n_params
+
+    @property
+    def n_reseeded(self) -> int:
+        """How many particles each frame draws from the prior (`round(reseed P)`)."""
+        return int(round(self.reseed * self.n_particles))
 
     @property
     def margin(self) -> int:
@@ -313,13 +339,36 @@ class Condensation(eqx.Module):
         return prepare_levels(frame, 1, self.smooth, jnp.float32(self.full_strength),
                               self.margin, grey=self.refiner is not None)
 
+    def _frame_prior(self, key, image: ASMImage, n: int) -> Particles:
+        h, w = image.edges[0].height, image.edges[0].width
+        half = jnp.asarray([(w - 1) / 2, (h - 1) / 2], jnp.float32)
+        lo, hi = self.scale_range
+        return self._init(key, half, half, jnp.log(jnp.asarray([lo, hi], jnp.float32)),
+                          jnp.asarray(DEFAULT_ANGLE, jnp.float32), n)
+
+    def _confined(self, population: Particles, image: ASMImage) -> Particles:
+        h, w = image.edges[0].height, image.edges[0].width
+        lo = jnp.asarray([0.0, 0.0, math.log(self.scale_range[0])], population.s.dtype)
+        hi = jnp.asarray([w - 1.0, h - 1.0, math.log(self.scale_range[1])], population.s.dtype)
+        s = population.s.at[:, :3].set(jnp.clip(population.s[:, :3], lo, hi))
+        return Particles(s, population.s_prev, population.patch)
+
     def _step(self, key, population: Particles, log_weights, image: ASMImage):
         k_resample, k_propagate, k_refine = jax.random.split(key, 3)
+        n_new = self.n_reseeded
+        if n_new:  # only then, so that runs without reseeding keep their random streams
+            k_refine, k_reseed = jax.random.split(k_refine)
         if self.weights_sharding is not None:  # e.g. replicated, so resampling sums in order
             log_weights = lax.with_sharding_constraint(log_weights, self.weights_sharding)
-        index = _IMPLS[self.resampling](k_resample, log_weights, self.n_particles)
+        index = _IMPLS[self.resampling](k_resample, log_weights, self.n_particles - n_new)
         chosen = jax.tree.map(lambda leaf: leaf[index], population)
         moved = self._constrained(self.dynamics.propagate_many(k_propagate, chosen))
+        if n_new:
+            fresh = self._frame_prior(k_reseed, image, n_new)
+            moved = jax.tree.map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)]),
+                                 moved, fresh)
+        if self.confine:
+            moved = self._confined(moved, image)
         f, shapes = self._fitness(image, moved.s)
         if self.refiner is not None:
             moved = self.refiner(k_refine, self.model, moved, f, image)
@@ -344,9 +393,9 @@ class Condensation(eqx.Module):
             modal_patch=population.patch[best],
         )
 
-    def _init(self, key, centre, half_extent, log_scale, angle) -> Particles:
+    def _init(self, key, centre, half_extent, log_scale, angle, n=None) -> Particles:
         k_t, k_s, k_a, k_b = jax.random.split(key, 4)
-        p, t = self.n_particles, self.model.n_params
+        p, t = (self.n_particles if n is None else n), self.model.n_params
         translation = centre + half_extent * jax.random.uniform(
             k_t, (p, 2), jnp.float32, -1.0, 1.0)
         log_s = jax.random.uniform(k_s, (p,), jnp.float32, log_scale[0], log_scale[1])

@@ -106,3 +106,19 @@ def test_truncated_or_corrupted_model_file_is_rejected_or_intact(tmp_path, draw)
         assert loaded is None
     elif loaded is not None:
         assert _same_model(loaded)
+
+
+def test_every_flipped_byte_of_the_zip_directory_is_caught_and_closes_the_file(tmp_path):
+    """The zip's central directory is where np.load used to leave its file open on a damaged
+    archive (a ResourceWarning, an error in this suite): flip each of its bytes in turn."""
+    import gc
+
+    blob = _model_bytes(tmp_path)
+    directory = blob.find(b"PK\x01\x02")  # the first central-directory record
+    assert 0 < directory < len(blob)
+    path = tmp_path / "bad.npz"
+    for at in range(directory, len(blob)):
+        path.write_bytes(blob[:at] + bytes([blob[at] ^ 0x5A]) + blob[at + 1:])
+        loaded = read_or_reject(io.load, path)
+        assert loaded is None or _same_model(loaded)
+    gc.collect()  # an unclosed file would be reported here

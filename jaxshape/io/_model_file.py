@@ -336,7 +336,9 @@ def _read_archive(path):
             "(another kind of file, or truncated)"
         )
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        # Open the file here, not in np.load: when the archive's directory is damaged, np.load
+        # raises after handing the file it opened to NpzFile, and that file is never closed.
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as npz:
             contents = {name: npz[name] for name in npz.files}
     except Exception as exc:  # BadZipFile, CRC errors, truncated members, pickled members
         raise ValueError(f"{path}: damaged model file: {type(exc).__name__}: {exc}") from None

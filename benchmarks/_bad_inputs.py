@@ -406,6 +406,9 @@ def cases(fx: Fixtures) -> list[Case]:
     add("cli", "track", "--init-pose", "a pose with a word in it",
         lambda: cli(["track", "--model", fx.model_file, "--video", fx.video, "--out",
                      out("t3"), "--init-pose", "1,2,zero,0"]), True)
+    add("cli", "track", "--reseed", "a reseeded fraction above 1",
+        lambda: cli(["track", "--model", fx.model_file, "--video", fx.video, "--out",
+                     out("t4"), "--reseed", "1.5"]), True)
     add("cli", "evaluate", "landmarks", "shapes with another landmark count",
         lambda: cli(["evaluate", "--model", fx.model_file, "--pts",
                      _other_landmarks(fx)]), True)

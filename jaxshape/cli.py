@@ -104,6 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "frame (default %(default)s)")
     track.add_argument("--entry", choices=ENTRIES, default="bottom", help="as in train "
                        "(default %(default)s)")
+    track.add_argument("--reseed", type=float, default=0.0, metavar="FRACTION",
+                       help="CONDENSATION trackers: draw this fraction of the particles afresh "
+                       "over the frame every frame, to find an object that left and came back "
+                       "(default %(default)s; 0.05 is a good start)")
+    track.add_argument("--confine", action="store_true", help="CONDENSATION trackers: keep "
+                       "every particle inside the frame")
     track.add_argument("--init-pose", metavar="TX,TY,SCALE,ANGLE", help="start from this "
                        "pose with the mean shape instead of the first frame's silhouette")
     track.add_argument("--max-frames", type=int, default=None, help="track at most this many")

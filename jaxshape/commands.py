@@ -286,6 +286,14 @@ def track(args) -> int:
     for opt in ("particles", "budget"):
         if getattr(args, opt) < 1:
             raise CommandError(f"--{opt}: expected a positive integer, got {getattr(args, opt)}")
+    if not 0.0 <= args.reseed < 1.0:
+        raise CommandError(f"--reseed: expected a fraction in [0, 1), got {args.reseed}")
+    robust = {}
+    if args.reseed or args.confine:
+        if name == "asm":
+            raise CommandError("--reseed, --confine: expected a CONDENSATION tracker "
+                               "(fokker-planck, markov or hybrid), got --tracker asm")
+        robust = {"reseed": args.reseed, "confine": args.confine}
     src = _existing(args.video, "--video", "any")
     try:
         frames = read_frames(src, grey=True, max_frames=args.max_frames, progress=True)
@@ -295,11 +303,12 @@ def track(args) -> int:
     rec = pipeline.run_tracker(name, jax.random.key(args.seed), model,
                                jnp.asarray(frames, jnp.float32) / 255.0, s0, dynamics,
                                n_particles=args.particles, budget=args.budget,
-                               closed=args.entry == "none")  # a whole outline is closed
+                               closed=args.entry == "none",  # a whole outline is closed
+                               **robust)
     records = _records(rec.states, rec.fitness, rec.patch)
     payload = {"model": str(args.model), "dynamics": args.dynamics, "tracker": name,
-               "video": str(args.video), "n_frames": len(records), "seconds": rec.seconds,
-               "frames": records}
+               "reseed": args.reseed, "confine": args.confine, "video": str(args.video),
+               "n_frames": len(records), "seconds": rec.seconds, "frames": records}
     os.makedirs(out, exist_ok=True)
     paths = [out / "tracked.mp4", out / "track.csv", out / "track.json"]
     with _all_or_nothing(paths):

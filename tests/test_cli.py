@@ -116,6 +116,21 @@ def test_track_on_the_demo_video_gives_one_record_per_frame(demo_out, tmp_path):
     assert image.video_info(out / "tracked.mp4").n_frames == n
 
 
+def test_track_with_reseeding_keeps_every_estimate_in_the_frame(demo_out, tmp_path, capsys):
+    out = tmp_path / "reseeded"
+    args = ["track", "--model", str(demo_out / "hpdm.npz"), "--dynamics",
+            str(demo_out / "dynamics.npz"), "--video", str(demo_out / "test.mp4"),
+            "--out", str(out), "--particles", "32", "--max-frames", "12"]
+    assert cli.main(args + ["--reseed", "0.1", "--confine"]) == 0
+    payload = json.loads((out / "track.json").read_text())
+    assert payload["reseed"] == 0.1 and payload["confine"] is True
+    h, w = image.video_info(demo_out / "test.mp4").size
+    assert len(payload["frames"]) == 12
+    for r in payload["frames"]:
+        assert 0 <= r["tx"] <= w - 1 and 0 <= r["ty"] <= h - 1
+    fails(capsys, args + ["--tracker", "asm", "--reseed", "0.1"], "--reseed", "got --tracker asm")
+
+
 def test_train_from_a_video_and_from_pts_then_evaluate(demo_out, pts_dir, tmp_path):
     model = tmp_path / "hand.npz"
     assert cli.main(["train", "--video", str(demo_out / "test.mp4"), "--out", str(model),

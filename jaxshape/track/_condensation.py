@@ -12,6 +12,9 @@ log weights. One frame:
    transitions of §5.3, ...).
 3. **Constraint**: `model.constrain(b)`, so the population stays in the valid shape region
    ("truncated by the HPDM constraints", §5.4).
+   Beyond the thesis, and off by default: `reseed` draws a fraction of the population
+   afresh from the prior over the whole frame instead of resampling it, and `confine`
+   clamps translation to the frame and scale to a range (see the class's fields).
 4. **Measurement** (step 2(a)): the contour fitness `f` of each instance on this frame's
    edge-strength image (`jaxshape.image.fitness`).
 5. **Refinement** (optional, §5.5): a `refiner` moves the particles (e.g. ASM iterations shared
@@ -170,6 +173,8 @@ class Condensation(eqx.Module):
       and traceable (it runs inside `lax.scan`), and return a population of the same
       shapes and dtypes (it may move `s`, and set `s_prev` and `patch` as it sees fit; it
       should keep `b` in the valid region itself, e.g. through an ASM's own constraint).
+      The fitness is then measured again on the refined population and weights it.
+      An `eqx.Module` with a `__call__` is the natural form.
     - `reseed` (0.0): the fraction of the population drawn afresh every frame from the prior
       over the whole frame (translation uniform over it, scale in `scale_range`, angle in
       `DEFAULT_ANGLE`, `b` from the model's prior) instead of being resampled: the other
@@ -183,8 +188,6 @@ class Condensation(eqx.Module):
       to before resampling (`track.run_sharded` sets it to replicated, so the cumulative
       weights are summed in the same order as on one device and the same particles are
       chosen).
-      The fitness is then measured again on the refined population and weights it.
-      An `eqx.Module` with a `__call__` is the natural form.
     """
 
     model: AbstractShapeModel
@@ -295,8 +298,9 @@ class Condensation(eqx.Module):
 
     @property
     def n_reseeded(self) -> int:
-        """How many particles each frame draws from the prior (`round(reseed P)`)."""
-        return int(round(self.reseed * self.n_particles))
+        """How many particles each frame draws from the prior (`round(reseed P)`, leaving at
+        least one to resample)."""
+        return min(int(round(self.reseed * self.n_particles)), self.n_particles - 1)
 
     @property
     def margin(self) -> int:

@@ -129,7 +129,7 @@ def test_to_params_inverts_from_params(model, sds, b):
 @given(st.integers(0, 29), arrays(np.float32, (10, 2), elements=st.floats(-1, 1, width=32)))
 def test_hybrid_map_round_trip(i, jitter):
     """`inverse(forward(x)) = x` for shapes near the training set (polar landmarks off their
-    centres), and `forward` is similarity-invariant in the radii."""
+    centres)."""
     x = jnp.asarray(LAMP[i] + jitter)
     np.testing.assert_allclose(MAPPING.inverse(MAPPING.forward(x)), x, atol=1e-3)
 

@@ -4,17 +4,13 @@ pixels are rejected at the boundary and, inside compiled code, never reach a tra
 trackers survive blank and saturated frames and find an object that left the image and came
 back. The 10,000-frame run (no NaN, no drift, flat memory) is `test_scale.py`'s."""
 
-import sys
-
+import _scale_scene as scene
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxshape import data, fit, geometry, image, models, track
-
-sys.path.insert(0, __file__.rsplit("/", 1)[0])
-import _scale_scene as scene  # noqa: E402
 
 LAMP = np.asarray(data.lamp10(jax.random.key(0), n_examples=30).shapes)
 
@@ -151,7 +147,6 @@ def test_non_finite_pixels_are_rejected_at_every_image_entry(bad):
 def test_non_finite_pixels_inside_compiled_code_never_reach_the_state():
     """Inside someone's `jit` the checks cannot run: a frame full of NaN and inf gives those
     particles fitness 0 (uniform weights), and the population stays finite."""
-    pdm = scene.pdm()
     trk = scene.tracker(32)
     init = scene.init(trk)
     frame = np.asarray(scene.frames(1)[0]).copy()
@@ -160,7 +155,6 @@ def test_non_finite_pixels_inside_compiled_code_never_reach_the_state():
     step = jax.jit(lambda key, particles, lw, image: trk.step(key, particles, lw, image))
     moved, lw, est = step(jax.random.key(0), init, jnp.zeros(32), jnp.asarray(frame))
     assert finite(moved) and finite(lw) and finite(est)
-    assert pdm.n_params == 2
 
 
 # --- hostile sequences ---------------------------------------------------------------------

@@ -12,8 +12,11 @@ code 1 and its message names the option (or file). The fixtures are small and bu
 from __future__ import annotations
 
 import functools
+import io as _io
+import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -134,18 +137,15 @@ class Fixtures:
 
     def model_variant(self, name: str, header_edit) -> str:
         """A copy of the saved PDM whose JSON header `header_edit(dict)` changed."""
-        import json
-        import zipfile
-
         src, dst = self.model_file, os.path.join(self.folder, name)
         with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
             for item in zin.namelist():
                 blob = zin.read(item)
                 if item.startswith("__header__"):
-                    arr = np.load(__import__("io").BytesIO(blob))
+                    arr = np.load(_io.BytesIO(blob))
                     header = json.loads(str(arr))
                     header_edit(header)
-                    buf = __import__("io").BytesIO()
+                    buf = _io.BytesIO()
                     np.save(buf, np.asarray(json.dumps(header)))
                     blob = buf.getvalue()
                 zout.writestr(item, blob)
@@ -156,7 +156,6 @@ def cli(argv: list[str]) -> None:
     """Run `jaxshape ARGV` here; an exit code of 1 becomes a `ValueError` carrying its message
     (so `verdict` judges it like any other case); another code is an `AssertionError`."""
     import contextlib
-    import io as _io
 
     from jaxshape.cli import main
 

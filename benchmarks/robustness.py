@@ -23,19 +23,15 @@ Usage: python benchmarks/robustness.py [--quick] [--json PATH] [--plot PATH]
 from __future__ import annotations
 
 import collections
-import os
-import sys
 import time
 
+import _bad_inputs
 import _common
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import _bad_inputs  # noqa: E402
-
-from jaxshape import fit, geometry, image, models, track  # noqa: E402
+from jaxshape import fit, geometry, image, models, track
 
 SIZE = (96, 128)
 T = 80

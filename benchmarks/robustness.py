@@ -93,13 +93,18 @@ def trackers(pdm, n_particles):
     }
 
 
-def run_tracker(name, trk, pdm, b, frames, key):
-    start = geometry.Similarity2D.create(HOME, 1.0, 0.1)
+def start_population(trk):
+    """Every tracker starts near the object's first position, at about its size."""
+    return trk.init(jax.random.key(1), HOME, 3.0, scale=(0.9, 1.1), angle=(0.0, 0.2))
+
+
+def run_tracker(trk, pdm, b, frames, key):
+    """The estimated centre `(T, 2)` per frame; `trk=None` is ASM tracking."""
     if trk is None:
+        start = geometry.Similarity2D.create(HOME, 1.0, 0.1)
         res = fit.asm_track(pdm, frames, start, b, n_iter=10)
         return np.asarray(res.pose.translation)
-    init = trk.init(jax.random.key(1), HOME, 3.0, scale=(0.9, 1.1), angle=(0.0, 0.2))
-    return np.asarray(trk.run(key, frames, init).modal_state[:, :2])
+    return np.asarray(trk.run(key, frames, start_population(trk)).modal_state[:, :2])
 
 
 def main():
@@ -137,7 +142,7 @@ def main():
     key = jax.random.key(args.seed)
     for scene, (frames, xs, visible) in scenes.items():
         for name, trk in trks.items():
-            xy = run_tracker(name, trk, pdm, b, frames, key)
+            xy = run_tracker(trk, pdm, b, frames, key)
             err = np.hypot(xy[:, 0] - xs, xy[:, 1] - HOME[1])
             non_finite = int(np.sum(~np.all(np.isfinite(xy), axis=1)))
             back = bool(np.median(err[-10:]) < 3.0) and non_finite == 0
@@ -148,11 +153,13 @@ def main():
             curves[(scene, name)] = np.where(visible, err, np.nan)
     print("\nFaults (80 frames each; 'back' = median centre error < 3 px over the last 10)")
     names = list(trks)
-    print(_common.table(
-        [[scene] + [("back" if faults[f"{scene} / {n}"]["recovered"] else "lost")
-                    + f" ({faults[f'{scene} / {n}']['final_error_px']:.1f} px"
-                    + f", {faults[f'{scene} / {n}']['non_finite']} NaN)" for n in names]
-         for scene in scenes], ["sequence"] + names))
+
+    def cell(f):
+        return (f"{'back' if f['recovered'] else 'lost'} ({f['final_error_px']:.1f} px, "
+                f"{f['non_finite']} NaN)")
+
+    print(_common.table([[scene] + [cell(faults[f"{scene} / {n}"]) for n in names]
+                         for scene in scenes], ["sequence"] + names))
 
     # 3. a long run over the hostile sequences, streamed
     chunks = [scenes[s][0] for s in scenes]
@@ -160,10 +167,10 @@ def main():
     seen = np.concatenate([scenes[s][2] for s in scenes])
     n_chunks = max(1, n_long // T)
     robust = trks["CONDENSATION + reseed"]
-    init = robust.init(jax.random.key(1), HOME, 3.0, scale=(0.9, 1.1), angle=(0.0, 0.2))
     t0 = time.perf_counter()
     long = track.run_stream(robust, jax.random.key(args.seed + 1),
-                            (chunks[i % len(chunks)] for i in range(n_chunks)), init)
+                            (chunks[i % len(chunks)] for i in range(n_chunks)),
+                            start_population(robust))
     long_s = time.perf_counter() - t0
     xy = np.asarray(long.modal_state[:, :2])
     reps = -(-n_chunks // len(chunks))

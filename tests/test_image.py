@@ -122,6 +122,22 @@ def test_bilinear_matches_numpy_reference():
     np.testing.assert_allclose(im.bilinear(img, grid), img, atol=1e-6)  # exact at pixels
 
 
+def test_planar_sampling_matches_numpy_reference():
+    # The ASM search's layout: the same quads as four planes, four scalar gathers a sample.
+    from jaxshape.image._profiles import quad_planes, sample_planes
+
+    rng = np.random.default_rng(2)
+    img = rng.random((7, 9)).astype(np.float32)
+    xy = rng.uniform(-3, 12, (3, 70, 2)).astype(np.float32)
+    want = numpy_bilinear(img.astype(np.float64), xy[..., 0].astype(np.float64),
+                          xy[..., 1].astype(np.float64))
+    packed = im.pack_image(img, margin=3)
+    planes = quad_planes(packed)
+    assert planes.shape == (4, packed.rows * packed.cols)
+    got = jax.jit(sample_planes)(packed, planes, xy[..., 0], xy[..., 1])
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
 def test_sample_profiles_matches_numpy_and_vmaps():
     rng = np.random.default_rng(2)
     img = rng.random((30, 40)).astype(np.float32)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 from jaxtyping import Array, Float
 
 from .._validation import check_positive_int
@@ -59,9 +60,9 @@ def contour_tangents(points, closed: bool = True, parts=None):
 
 
 def contour_normals(
-    points: Float[Array, "N 2"], closed: bool = True, parts=None
-) -> Float[Array, "N 2"]:
-    """Unit normals of a 2D contour at its landmarks.
+    points: Float[Array, "*batch N 2"], closed: bool = True, parts=None
+) -> Float[Array, "*batch N 2"]:
+    """Unit normals of a 2D contour at its landmarks (any leading batch axes).
 
     The tangent at landmark `i` is `x_{i+1} - x_{i-1}` (wrapping round when `closed`; one-sided
     at the ends of an open contour) and the normal is the tangent turned by -90°:
@@ -71,9 +72,13 @@ def contour_normals(
     49-landmark lamp), each range is a contour of its own.
     """
     tangent = contour_tangents(points, closed, parts)
-    normal = jnp.stack([tangent[..., 1], -tangent[..., 0]], axis=-1)
-    length = jnp.linalg.norm(normal, axis=-1, keepdims=True)
-    return jnp.where(length > 0, normal / jnp.where(length > 0, length, 1.0), 0.0)
+    tx, ty = tangent[..., 0], tangent[..., 1]
+    # Written without a norm reduction, which XLA on CPU runs as a kernel of its own
+    # rather than fusing it with the elementwise work around it.
+    length2 = tx * tx + ty * ty
+    positive = length2 > 0
+    inv = jnp.where(positive, lax.rsqrt(jnp.where(positive, length2, 1.0)), 0.0)
+    return jnp.stack([ty * inv, -tx * inv], axis=-1)
 
 
 def resample_polyline(

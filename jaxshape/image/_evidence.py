@@ -49,6 +49,13 @@ def _strongest_edges(packed, points, normals, offsets, spacing, min_strength, *,
     x = points[:, 0, None] + offsets * normals[:, 0, None]
     y = points[:, 1, None] + offsets * normals[:, 1, None]
     profile = sample_packed(packed, x, y)  # (N, K)
+    return edges_from_profiles(profile, normals, spacing, min_strength, polarity=polarity)
+
+
+def edges_from_profiles(profile, normals, spacing, min_strength, *, polarity: int):
+    """`strongest_edges` given the grey-level profiles `(N, K)` already sampled at
+    `X_i + d_k n_i` (for callers that sample them their own way, e.g. an ASM search that
+    samples the next iteration's profiles as soon as it has the new instance)."""
     change = profile[:, 1:] - profile[:, :-1]  # (N, K-1): change j sits at offset j + 1/2
     strength = jnp.abs(change) if polarity == 0 else polarity * change
     n_changes = strength.shape[1]
@@ -64,7 +71,7 @@ def _strongest_edges(packed, points, normals, offsets, spacing, min_strength, *,
     delta = jnp.where(interior, 0.5 * (left - right) / jnp.where(interior, curvature, -1.0), 0.0)
     delta = jnp.clip(delta, -0.5, 0.5)
     position = j.astype(jnp.float32) + 0.5 + delta  # in sample units from the first sample
-    distance = (position - (offsets.shape[0] - 1) / 2) * spacing
+    distance = (position - n_changes / 2) * spacing
     found = peak > min_strength
     weight = jnp.where(found, peak, 0.0)
     movement = jnp.where(found[:, None], distance[:, None] * normals, 0.0)

@@ -46,7 +46,7 @@ from jax import lax
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, as_float_array, check_finite, check_positive_float, is_tracer
-from ..geometry import check_parts, contour_tangents
+from ..geometry import check_parts, contour_normals
 from ._profiles import (
     PackedImage,
     as_packed,
@@ -60,17 +60,6 @@ from ._profiles import (
 _NAN_BITS = 0x7FC00000  # a quiet NaN's bit pattern
 
 
-def _contour_normals_xy(x: Array, y: Array, closed: bool, parts=None) -> tuple[Array, Array]:
-    """`jaxshape.geometry.contour_normals` on coordinate planes `(..., N)`: the same
-    formula, written without a norm reduction (which XLA would hand to YNNPACK unfused)."""
-    t = contour_tangents(jnp.stack([x, y], axis=-1), closed, parts)
-    tx, ty = t[..., 0], t[..., 1]
-    length2 = tx * tx + ty * ty
-    positive = length2 > 0
-    inv = jnp.where(positive, lax.rsqrt(jnp.where(positive, length2, 1.0)), 0.0)
-    return ty * inv, -tx * inv
-
-
 def _samples(packed: PackedImage, shapes: Array, sigma, closed: bool, n_samples: int, spacing,
              parts=None):
     """`S(X_i + d_k n_i) g(d_k)`, shape `(B, N, K)`, for shapes `(B, N, 2)`; and a `(B, N)`
@@ -79,7 +68,8 @@ def _samples(packed: PackedImage, shapes: Array, sigma, closed: bool, n_samples:
     # OR-ed into each landmark's score bits, this makes a shape with a NaN or infinite
     # landmark score NaN (clamping alone would turn an infinite one into a finite score).
     poison = jnp.where(jnp.isfinite(x) & jnp.isfinite(y), 0, _NAN_BITS)
-    nx, ny = _contour_normals_xy(x, y, closed, parts)
+    normals = contour_normals(shapes, closed, parts)
+    nx, ny = normals[..., 0], normals[..., 1]
     offsets = (np.arange(n_samples, dtype=np.float32) - (n_samples - 1) / 2) * np.float32(spacing)
     d = jnp.asarray(offsets)
     proximity = jnp.exp(-0.5 * jnp.square(d / sigma))

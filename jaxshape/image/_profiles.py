@@ -124,12 +124,9 @@ def _gather_quads(quads: Array, index: Array) -> Array:
     )
 
 
-def sample_packed(packed: PackedImage, x: Array, y: Array, *, clamp: bool = True) -> Array:
-    """Bilinear samples of a packed image at pixel coordinates `(x, y)` (any equal shapes).
-
-    With `clamp=False` the caller guarantees `-margin + 1 <= x <= width + margin - 2` (and
-    the same for `y`): the border replication then gives the clamped value exactly.
-    """
+def _quad_index(packed: PackedImage, x: Array, y: Array, clamp: bool):
+    """The flat index of the quad holding each point `(x, y)` and the point's fractional
+    offsets `(fx, fy)` within it (see `sample_packed`)."""
     m = packed.margin
     if clamp:
         x = jnp.clip(x, 0.0, packed.width - 1.0)
@@ -138,8 +135,6 @@ def sample_packed(packed: PackedImage, x: Array, y: Array, *, clamp: bool = True
     y = y + m
     x0 = jnp.floor(x)
     y0 = jnp.floor(y)
-    fx = x - x0
-    fy = y - y0
     if packed.rows * packed.cols < 2**23:
         flat = lax.stop_gradient(y0 * packed.cols + x0 + _MAGIC)
         index = lax.bitcast_convert_type(flat, jnp.int32) - _MAGIC_BITS
@@ -147,10 +142,48 @@ def sample_packed(packed: PackedImage, x: Array, y: Array, *, clamp: bool = True
         index = lax.stop_gradient(y0).astype(jnp.int32) * packed.cols + lax.stop_gradient(
             x0
         ).astype(jnp.int32)
-    q = _gather_quads(packed.quads, index)
-    top = q[..., 0] + fx * (q[..., 1] - q[..., 0])
-    bottom = q[..., 2] + fx * (q[..., 3] - q[..., 2])
+    return index, x - x0, y - y0
+
+
+def _lerp_quad(q0, q1, q2, q3, fx, fy):
+    top = q0 + fx * (q1 - q0)
+    bottom = q2 + fx * (q3 - q2)
     return top + fy * (bottom - top)
+
+
+def sample_packed(packed: PackedImage, x: Array, y: Array, *, clamp: bool = True) -> Array:
+    """Bilinear samples of a packed image at pixel coordinates `(x, y)` (any equal shapes).
+
+    With `clamp=False` the caller guarantees `-margin + 1 <= x <= width + margin - 2` (and
+    the same for `y`): the border replication then gives the clamped value exactly.
+    """
+    index, fx, fy = _quad_index(packed, x, y, clamp)
+    q = _gather_quads(packed.quads, index)
+    return _lerp_quad(q[..., 0], q[..., 1], q[..., 2], q[..., 3], fx, fy)
+
+
+def quad_planes(packed: PackedImage) -> Float[Array, "4 M"]:
+    """The packed image's quads as four planes, `quad_planes(p)[c] == p.quads[:, c]`, for
+    `sample_planes`."""
+    return packed.quads.T
+
+
+def sample_planes(packed: PackedImage, planes: Array, x: Array, y: Array, *,
+                  clamp: bool = True) -> Array:
+    """`sample_packed` reading the quads from `planes = quad_planes(packed)`: four scalar
+    gathers per sample instead of one 16-byte gather. The same values; on XLA CPU about
+    twice as fast for one shape's few thousand samples (an ASM search), where the
+    16-byte gather's per-element cost dominates, and slower for large batches."""
+    index, fx, fy = _quad_index(packed, x, y, clamp)
+    dims = lax.GatherDimensionNumbers(
+        offset_dims=(), collapsed_slice_dims=(0,), start_index_map=(0,)
+    )
+
+    def plane(c):
+        return lax.gather(planes[c], index[..., None], dims, slice_sizes=(1,),
+                          mode=lax.GatherScatterMode.PROMISE_IN_BOUNDS)
+
+    return _lerp_quad(plane(0), plane(1), plane(2), plane(3), fx, fy)
 
 
 def check_xy(xy, name: str, *, rank: int | None = None):

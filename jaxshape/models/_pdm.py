@@ -175,7 +175,9 @@ class PDM(AbstractShapeModel):
 
     def residual_to_params(self, x, dx):
         """`db = Pᵀ dx` (Cootes et al. 1995; Heap 1998, eq. 2.12)."""
-        return self.modes.T @ dx.reshape(-1)
+        # `dxᵀ P` rather than `Pᵀ dx`: the same product without a transposed copy of `P`,
+        # which XLA would otherwise make in every iteration of a compiled ASM loop.
+        return dx.reshape(-1) @ self.modes
 
     def mahalanobis(self, b: Float[Array, " t"]) -> Float[Array, ""]:
         """`√(Σ b_j² / λ_j)`."""

@@ -224,9 +224,8 @@ def run_flagged(sizes, seed: int, quick: bool) -> dict | None:
 
 def measure_asm(key, n_modes: int = 16) -> dict:
     """One jitted ASM iteration, and a whole 20-iteration search in one compiled call, for
-    one shape of 100 landmarks and `n_modes` modes on a 320x240 image (warm latencies)."""
-    import equinox as eqx
-
+    one shape of 100 landmarks and `n_modes` modes on a 320x240 image (warm latencies); the
+    same search through the checked `fit.asm`; and where an iteration's time goes."""
     from jaxshape import fit, models
     from jaxshape.geometry import Similarity2D
 
@@ -244,11 +243,15 @@ def measure_asm(key, n_modes: int = 16) -> dict:
     start = Similarity2D.create((163.0, 118.0), 1.0, 0.03)
     b0 = jnp.zeros(n_modes)
     out = {"n_landmarks": N_LANDMARKS, "n_modes": n_modes, "n_samples": N_SAMPLES}
+    search = jax.jit(fit.asm_search, static_argnames="options")
     for label, n_iter in (("one_iteration", 1), ("search_20_iterations", 20)):
         opts = fit.ASMOptions(n_iter=n_iter, tol=0.0)  # tol 0: exactly n_iter iterations
         # The model and image are arguments (not baked-in constants); the pose and b too.
-        call = eqx.filter_jit(functools.partial(fit.asm_search, options=opts))
+        call = functools.partial(search, options=opts)
         out[label] = _common.time_call(call, pdm, prepared, start, b0, repeats=9, inner=200)
+    checked = functools.partial(fit.asm, n_iter=20, tol=0.0)
+    out["asm_20_iterations_checked"] = _common.time_call(checked, pdm, prepared, start, b0,
+                                                         repeats=9, inner=100)
     out["kernels_per_iteration"] = _kernels_per_iteration(pdm, prepared, start, b0)
     out["parts_per_iteration_s"] = _asm_parts(pdm, prepared, start)
     return out
@@ -259,14 +262,9 @@ def _kernels_per_iteration(pdm, prepared, start, b0) -> int:
     launch on the CPU runtime, whose fixed cost dominates a single-shape search)."""
     from jaxshape import fit
 
-    leaves, tdef = jax.tree.flatten((pdm, prepared, start, b0))
     opts = fit.ASMOptions(n_iter=20, tol=0.0)
-
-    def g(*leaves):
-        m, p, s, b = jax.tree.unflatten(tdef, leaves)
-        return fit.asm_search(m, p, s, b, opts).history
-
-    text = jax.jit(g).lower(*leaves).compile().as_text()
+    text = jax.jit(fit.asm_search, static_argnames="options").lower(
+        pdm, prepared, start, b0, options=opts).compile().as_text()
     bodies = [c for c in text.split("\n\n") if "while/body" in c and "ROOT %tuple" in c]
     return max((c.count(" fusion(") + c.count(" dot(") for c in bodies), default=0)
 
@@ -277,24 +275,45 @@ def _asm_parts(pdm, prepared, start) -> dict:
     from jax import lax
 
     from jaxshape.geometry import contour_normals
-    from jaxshape.image._evidence import _strongest_edges
+    from jaxshape.image._evidence import edges_from_profiles
     from jaxshape.image._fitness import compiled_fitness
-    from jaxshape.image._profiles import profile_offsets
+    from jaxshape.image._profiles import profile_offsets, sample_packed, sample_planes
 
-    grey, edges = prepared.grey[0], prepared.edges[0]
+    grey, planes, edges = prepared.grey[0], prepared.planes[0], prepared.edges[0]
     offsets = profile_offsets(N_SAMPLES, 1.0)
     fit_fn = compiled_fitness(True, N_SAMPLES, 1.0, False, None)
     X0 = start.apply(pdm.mean)
+
+    def profiles(X, sample):
+        n = contour_normals(X, True, None)
+        return sample(X[:, 0, None] + offsets * n[:, 0, None],
+                      X[:, 1, None] + offsets * n[:, 1, None])
+
+    def planar(x, y):
+        return sample_planes(grey, planes, x, y)
+
+    def quads(x, y):
+        return sample_packed(grey, x, y)
+
+    def movement(X):
+        # the profile comes from the loop's carry, as in the search
+        return edges_from_profiles(X[:, :1] + offsets, contour_normals(X, True, None),
+                                   jnp.float32(1.0), jnp.float32(0.0), polarity=0).movement
+
+    def column(v):
+        return jnp.broadcast_to(v[:, :1], (N_LANDMARKS, 2))
+
     parts = {
         "empty loop": lambda X: jnp.zeros_like(X),
         "normals": lambda X: contour_normals(X, True, None),
-        "evidence (normals, profiles, strongest edge)": lambda X: _strongest_edges(
-            grey, X, contour_normals(X, True, None), offsets, jnp.float32(1.0),
-            jnp.float32(0.0), polarity=0).movement,
-        "fitness of the iteration's instance (history)": lambda X: jnp.broadcast_to(
-            fit_fn(edges, X, jnp.float32(5.0), 1.0), X.shape),
+        "normals and profiles, four planes (the search)": lambda X: column(profiles(X, planar)),
+        "normals and profiles, one 16-byte gather a sample": lambda X: column(
+            profiles(X, quads)),
+        "strongest edge of each profile": movement,
         "shape: project, constrain, instance": lambda X: pdm.from_params(
             pdm.constrain(pdm.to_params(X))),
+        "fitness of one instance (the search scores them after its loop)": lambda X: (
+            jnp.broadcast_to(fit_fn(edges, X, jnp.float32(5.0), 1.0), X.shape)),
     }
     out = {}
     for name, step in parts.items():
@@ -302,6 +321,9 @@ def _asm_parts(pdm, prepared, start) -> dict:
             return lax.fori_loop(0, 20, lambda i, X: X + 1e-3 * step(X), X)
 
         out[name] = _common.time_call(jax.jit(loop), X0, repeats=7, inner=50)["median_s"] / 20
+    batch = jnp.broadcast_to(X0, (20,) + X0.shape)
+    out["fitness of 20 instances in one call, per instance"] = _common.time_call(
+        fit_fn, edges, batch, jnp.float32(5.0), 1.0, repeats=7, inner=50)["median_s"] / 20
     return out
 
 
@@ -374,11 +396,17 @@ def main():
           f"{asm_t['n_samples']} samples): one jitted iteration "
           f"{1e6 * asm_t['one_iteration']['median_s']:.0f} µs; a whole 20-iteration search in "
           f"one compiled call {1e3 * asm_t['search_20_iterations']['median_s']:.3f} ms "
-          f"(goal <= 0.5 ms)")
+          f"(goal <= 0.5 ms); through the checked fit.asm "
+          f"{1e3 * asm_t['asm_20_iterations_checked']['median_s']:.3f} ms")
     print(f"  {asm_t['kernels_per_iteration']} fused kernels per iteration of the compiled "
           f"loop; per-iteration cost of its pieces (each in a 20-step compiled loop):")
     for name, t in asm_t["parts_per_iteration_s"].items():
         print(f"    {name}: {1e6 * t:.1f} µs")
+    per_iter = (asm_t["search_20_iterations"]["median_s"]
+                - asm_t["one_iteration"]["median_s"]) / 19
+    print(f"  one iteration in the search: {1e6 * per_iter:.0f} µs (the 20-iteration call "
+          f"less the 1-iteration call, over 19); fastest 20-iteration call "
+          f"{1e3 * asm_t['search_20_iterations']['min_s']:.3f} ms")
 
     t10 = here["sizes"].get("10000")
     if t10 is not None:

@@ -1,6 +1,8 @@
 """Active Shape Model search: the updates against their closed forms, convergence on rendered
 images, the hybrid update along its arc (eq 3.10), HPDM constraints, tracking, bad input."""
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -178,6 +180,65 @@ def test_asm_search_vmaps_over_starts_and_equals_single_calls(blobs, scene):
     for i, s in enumerate(starts):
         one = fit.asm(pdm, prepared, s, n_iter=15)
         np.testing.assert_allclose(many.shape[i], one.shape, atol=1e-3)
+
+
+def _search_step_by_step(model, prepared, pose, b, opts):
+    """The search of the module docstring, written plainly: one public `asm_iteration` call
+    per iteration, the stopping rule and the fitness of each instance in Python."""
+    sigma = (opts.n_samples - 1) / 2 * opts.spacing / 2
+    history, counts, done = [], [], False
+    for level in reversed(range(prepared.levels)):
+        f = 0.5**level
+        pose = Similarity2D(pose.translation * f, pose.scale * f, pose.angle)
+        row, moved = [], np.inf
+        while len(row) < opts.n_iter and not moved <= opts.tol * f:
+            pose, b, X, moved = fit.asm_iteration(model, prepared.grey[level], pose, b, opts)
+            row.append(float(image.fitness(prepared.edges[level], X, closed=opts.closed,
+                                           n_samples=opts.n_samples, spacing=opts.spacing,
+                                           sigma=sigma)))
+            moved = float(moved)
+        history.append(row + [np.nan] * (opts.n_iter - len(row)))
+        counts.append(len(row))
+        done = moved <= opts.tol * f
+        pose = Similarity2D(pose.translation / f, pose.scale / f, pose.angle)
+    return pose, b, X, np.array(history), counts, done
+
+
+@pytest.mark.parametrize("levels, weighting", [(1, "none"), (2, "directional")])
+def test_compiled_search_equals_a_loop_of_asm_iterations(blobs, scene, levels, weighting):
+    # The compiled loop carries each iteration's profiles and instance to the next and scores
+    # the history after the loop; none of that may change what the search computes.
+    _, pdm = blobs
+    img, pose, _ = scene
+    prepared = fit.prepare_image(img, levels=levels)
+    assert len(prepared.planes) == levels
+    for planes, grey in zip(prepared.planes, prepared.grey):
+        np.testing.assert_array_equal(planes, grey.quads.T)
+    opts = fit.ASMOptions(n_iter=12, weighting=weighting, tol=0.1)
+    start = _offset(pose, 4.0, -3.0, 4.0)
+    r = fit.asm(pdm, prepared, start, **dataclasses.asdict(opts))
+    p, b, X, history, counts, done = _search_step_by_step(pdm, prepared, start,
+                                                          jnp.zeros(pdm.n_params), opts)
+    assert [int(c) for c in r.n_iter] == counts and bool(r.converged) == done
+    assert min(counts) >= 2  # several iterations ran, and a level stopped early
+    assert any(c < opts.n_iter for c in counts)
+    np.testing.assert_allclose(r.shape, X, atol=2e-3)
+    np.testing.assert_allclose(r.b, b, atol=2e-3)
+    np.testing.assert_allclose(r.pose.translation, p.translation, atol=2e-3)
+    np.testing.assert_allclose(r.history, history, atol=1e-4)  # NaN where a level stopped
+    np.testing.assert_allclose(r.fitness, history[-1][counts[-1] - 1], atol=1e-4)
+
+
+def test_search_samples_planes_and_quads_alike(blobs, scene):
+    # An ASMImage without planes (as the trackers build it) searches with the quads.
+    _, pdm = blobs
+    img, pose, _ = scene
+    prepared = fit.prepare_image(img)
+    bare = fit.ASMImage(prepared.grey, prepared.edges)
+    start = _offset(pose, 3.0, 2.0, 2.0)
+    a, b = fit.asm(pdm, prepared, start), fit.asm(pdm, bare, start)
+    np.testing.assert_allclose(a.shape, b.shape, atol=1e-4)
+    np.testing.assert_allclose(a.history, b.history, atol=1e-5)
 
 
 def test_asm_with_hpdm_keeps_its_constraint(blobs, scene):

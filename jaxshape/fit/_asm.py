@@ -69,9 +69,19 @@ from ..image._evidence import (
     _gaussian_taps,
     _smooth_axis,
     _strongest_edges,
+    edges_from_profiles,
 )
 from ..image._fitness import compiled_fitness
-from ..image._profiles import _pack, check_image, half_length, margin_for, profile_offsets
+from ..image._profiles import (
+    _pack,
+    check_image,
+    half_length,
+    margin_for,
+    profile_offsets,
+    quad_planes,
+    sample_packed,
+    sample_planes,
+)
 from ..image._pyramid import pyramid_levels
 from ..models import AbstractShapeModel
 
@@ -130,10 +140,13 @@ class ASMOptions:
 class ASMImage(eqx.Module):
     """An image prepared for ASM search: at every pyramid level (finest first), the smoothed
     grey levels (for the profiles) and the edge-strength image (for the fitness), packed
-    for one-gather bilinear sampling (`jaxshape.image.PackedImage`)."""
+    for one-gather bilinear sampling (`jaxshape.image.PackedImage`); and, optionally, each
+    level's grey quads again as four planes (`jaxshape.image.quad_planes`), which a
+    single-shape search samples about twice as fast (`prepare_image` includes them)."""
 
     grey: tuple[PackedImage, ...]
     edges: tuple[PackedImage, ...]
+    planes: tuple[Float[Array, "4 M"], ...] = ()
 
     @property
     def levels(self) -> int:
@@ -148,18 +161,20 @@ def _smooth(image, sigma: float):
 
 
 def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int, *,
-                   grey: bool = True) -> ASMImage:
-    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin`, `grey`
-    static), for use inside compiled code such as a tracker's `lax.scan` over frames.
-    `grey=False` leaves the grey levels out (`ASMImage.grey == ()`) for callers that only
-    score the fitness, which reads the edge strengths alone."""
+                   grey: bool = True, planes: bool = False) -> ASMImage:
+    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin`, `grey`,
+    `planes` static), for use inside compiled code such as a tracker's `lax.scan` over
+    frames. `grey=False` leaves the grey levels out (`ASMImage.grey == ()`) for callers that
+    only score the fitness, which reads the edge strengths alone; `planes=True` adds the
+    grey quads as planes (`ASMImage.planes`), for `asm_search`."""
     greys, edges = [], []
     for level in pyramid_levels(image, levels):
         smooth = _smooth(level, sigma)
         if grey:
             greys.append(_pack(smooth, margin))
         edges.append(_pack(_edge_image(smooth, full_strength, sigma=0.0), margin))
-    return ASMImage(tuple(greys), tuple(edges))
+    stacked = tuple(quad_planes(g) for g in greys) if planes else ()
+    return ASMImage(tuple(greys), tuple(edges), stacked)
 
 
 def prepare_image(
@@ -189,7 +204,7 @@ def prepare_image(
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 4))
 def _prepare_jit(image, levels, sigma, full_strength, margin):
-    return prepare_levels(image, levels, sigma, full_strength, margin)
+    return prepare_levels(image, levels, sigma, full_strength, margin, planes=True)
 
 
 class ASMResult(eqx.Module):
@@ -286,6 +301,19 @@ def _shape_update(model, x, b, dx, W, normals, angle, opts: ASMOptions):
     return jnp.linalg.solve(A + ridge * jnp.eye(A.shape[0], dtype=A.dtype), g)
 
 
+def _update(model, pose, b, x, X, normals, ev, opts: ASMOptions):
+    """Steps 2-5 of an iteration from the evidence `ev` at the instance `X = pose(x)`,
+    `x = model.from_params(b)`: the new pose, `b`, `x`, `X`, and the mean movement."""
+    new_pose = _pose_update(pose, X, ev.movement, ev.weight, normals, opts.weighting)
+    dx = new_pose.inverse().apply(X + ev.movement) - x
+    db = _shape_update(model, x, b, dx, ev.weight, normals, new_pose.angle, opts)
+    new_b = model.constrain(b + db)
+    new_x = model.from_params(new_b)
+    new_X = new_pose.apply(new_x)
+    moved = jnp.mean(jnp.linalg.norm(new_X - X, axis=-1))
+    return new_pose, new_b, new_x, new_X, moved
+
+
 def asm_iteration(
     model: AbstractShapeModel,
     grey: PackedImage,
@@ -304,33 +332,59 @@ def asm_iteration(
     ev = _strongest_edges(grey, X, normals, profile_offsets(options.n_samples, options.spacing),
                           jnp.float32(options.spacing), jnp.float32(options.min_strength),
                           polarity=options.polarity)
-    new_pose = _pose_update(pose, X, ev.movement, ev.weight, normals, options.weighting)
-    dx = new_pose.inverse().apply(X + ev.movement) - x
-    db = _shape_update(model, x, b, dx, ev.weight, normals, new_pose.angle, options)
-    new_b = model.constrain(b + db)
-    new_X = new_pose.apply(model.from_params(new_b))
-    moved = jnp.mean(jnp.linalg.norm(new_X - X, axis=-1))
+    new_pose, new_b, _, new_X, moved = _update(model, pose, b, x, X, normals, ev, options)
     return new_pose, new_b, new_X, moved
 
 
-def _level_search(model, grey, edges, pose, b, opts: ASMOptions, tol):
-    fit = compiled_fitness(opts.closed, opts.n_samples, float(opts.spacing), False, opts.parts)
-    sigma = jnp.float32(half_length(opts.n_samples, opts.spacing) / 2)
-    history0 = jnp.full((opts.n_iter,), jnp.nan, jnp.float32)
+def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions, tol):
+    """The iterations on one level, in one `lax.while_loop`.
+
+    Each iteration ends by sampling the grey-level profiles of the instance it has just made,
+    and the loop carries them to the next iteration with the instance itself in both frames
+    (values carried between iterations are stored; values made and used within one are
+    fused by XLA, which would otherwise recompute every profile sample once for each of its
+    uses in the strongest-edge search). Each iteration's instance is recorded; the fitness
+    history is scored for all of them at once after the loop (NaN instances, for iterations
+    not run, score NaN)."""
+    grey = image.grey[level]
+    if image.planes:
+        planes = image.planes[level]
+
+        def sample(px, py):
+            return sample_planes(grey, planes, px, py)
+    else:
+        def sample(px, py):
+            return sample_packed(grey, px, py)
+
+    offsets = profile_offsets(opts.n_samples, opts.spacing)
+    spacing, min_strength = jnp.float32(opts.spacing), jnp.float32(opts.min_strength)
+
+    def observe(X):
+        normals = contour_normals(X, opts.closed, opts.parts)
+        px = X[:, 0, None] + offsets * normals[:, 0, None]
+        py = X[:, 1, None] + offsets * normals[:, 1, None]
+        return normals, sample(px, py)
 
     def body(state):
-        pose, b, it, _, history = state
-        new_pose, new_b, new_X, moved = asm_iteration(model, grey, pose, b, opts)
-        history = history.at[it].set(fit(edges, new_X, sigma, 1.0))
-        return new_pose, new_b, it + 1, moved, history
+        pose, b, x, X, normals, profile, it, _, shapes = state
+        ev = edges_from_profiles(profile, normals, spacing, min_strength,
+                                 polarity=opts.polarity)
+        pose, b, x, X_new, moved = _update(model, pose, b, x, X, normals, ev, opts)
+        shapes = lax.dynamic_update_index_in_dim(shapes, X_new, it, 0)
+        return (pose, b, x, X_new, *observe(X_new), it + 1, moved, shapes)
 
     def cond(state):
-        _, _, it, moved, _ = state
+        it, moved = state[6], state[7]
         return (it < opts.n_iter) & ~(moved <= tol)
 
-    init = (pose, b, jnp.int32(0), jnp.float32(jnp.inf), history0)
-    pose, b, it, moved, history = lax.while_loop(cond, body, init)
-    return pose, b, it, moved <= tol, history
+    x = model.from_params(b)
+    X = pose.apply(x)
+    shapes0 = jnp.full((opts.n_iter,) + X.shape, jnp.nan, jnp.float32)
+    init = (pose, b, x, X, *observe(X), jnp.int32(0), jnp.float32(jnp.inf), shapes0)
+    pose, b, _, X, _, _, it, moved, shapes = lax.while_loop(cond, body, init)
+    fit = compiled_fitness(opts.closed, opts.n_samples, float(opts.spacing), False, opts.parts)
+    sigma = jnp.float32(half_length(opts.n_samples, opts.spacing) / 2)
+    return pose, b, X, it, moved <= tol, fit(image.edges[level], shapes, sigma, 1.0)
 
 
 def _scaled(pose: Similarity2D, factor: float) -> Similarity2D:
@@ -344,9 +398,10 @@ def asm_search(
     b: Float[Array, " t"],
     options: ASMOptions = ASMOptions(),
 ) -> ASMResult:
-    """The ASM search as a pure function (no checks): `jit` it (`options` static, e.g. with
-    `equinox.filter_jit`) and `vmap` it over starting poses and parameters, or over
-    images. `asm` is the checked entry point; the module docstring gives the algorithm."""
+    """The ASM search as a pure function (no checks): `jit` it (`options` static:
+    `jax.jit(asm_search, static_argnames="options")`) and `vmap` it over starting poses and
+    parameters, or over images. `asm` is the checked entry point; the module docstring gives
+    the algorithm."""
     pose = Similarity2D(
         jnp.asarray(pose.translation, jnp.float32),
         jnp.asarray(pose.scale, jnp.float32),
@@ -356,22 +411,23 @@ def asm_search(
     counts, done, histories = [], None, []
     for level in reversed(range(image.levels)):
         factor = 0.5**level
-        pose_l, b, it, done, history = _level_search(
-            model, image.grey[level], image.edges[level], _scaled(pose, factor), b, options,
+        pose_l, b, shape, it, done, history = _level_search(
+            model, image, level, _scaled(pose, factor), b, options,
             jnp.float32(options.tol * factor),
         )
         pose = _scaled(pose_l, 1.0 / factor)
         counts.append(it)
         histories.append(history)
-    shape = pose.apply(model.from_params(b))
-    fit = compiled_fitness(options.closed, options.n_samples, float(options.spacing), False,
-                           options.parts)
-    sigma = jnp.float32(half_length(options.n_samples, options.spacing) / 2)
-    return ASMResult(pose, b, shape, fit(image.edges[0], shape, sigma, 1.0),
-                     jnp.stack(histories), jnp.stack(counts), done)
+    # The finest level's last instance is the final shape, its last history entry the
+    # final fitness (the same function on the same full-resolution edge image).
+    return ASMResult(pose, b, shape, history[it - 1], jnp.stack(histories), jnp.stack(counts),
+                     done)
 
 
-_asm_search_jit = eqx.filter_jit(asm_search)
+# `jax.jit` rather than `equinox.filter_jit`: every model and image leaf is an array, and
+# filter_jit's partitioning of the arguments costs a few hundred µs a call, as much as a
+# whole single-shape search.
+_asm_search_jit = jax.jit(asm_search, static_argnums=(4,))
 
 
 def _check_model(model):
@@ -485,7 +541,7 @@ def track_frames(model, frames, pose, b, opts: ASMOptions, levels: int, sigma: f
 
     def step(carry, frame):
         pose, b = carry
-        prepared = prepare_levels(frame, levels, sigma, full_strength, margin)
+        prepared = prepare_levels(frame, levels, sigma, full_strength, margin, planes=True)
         r = asm_search(model, prepared, pose, b, opts)
         return (r.pose, r.b), (r.pose, r.b, r.shape, r.fitness, r.n_iter, r.converged)
 
@@ -493,7 +549,7 @@ def track_frames(model, frames, pose, b, opts: ASMOptions, levels: int, sigma: f
     return ASMTrack(*out)
 
 
-_track_jit = eqx.filter_jit(track_frames)
+_track_jit = jax.jit(track_frames, static_argnums=(4, 5, 6, 8))
 
 
 def asm_track(

@@ -279,51 +279,48 @@ def _asm_parts(pdm, prepared, start) -> dict:
     from jaxshape.image._fitness import compiled_fitness
     from jaxshape.image._profiles import profile_offsets, sample_packed, sample_planes
 
-    grey, planes, edges = prepared.grey[0], prepared.planes[0], prepared.edges[0]
     offsets = profile_offsets(N_SAMPLES, 1.0)
     fit_fn = compiled_fitness(True, N_SAMPLES, 1.0, False, None)
     X0 = start.apply(pdm.mean)
+    # The image is an argument of each loop (as in the search), not a baked-in constant.
+    im = (prepared.grey[0], prepared.planes[0], prepared.edges[0])
 
     def profiles(X, sample):
         n = contour_normals(X, True, None)
         return sample(X[:, 0, None] + offsets * n[:, 0, None],
                       X[:, 1, None] + offsets * n[:, 1, None])
 
-    def planar(x, y):
-        return sample_planes(grey, planes, x, y)
-
-    def quads(x, y):
-        return sample_packed(grey, x, y)
-
-    def movement(X):
+    def movement(X, im):
         # the profile comes from the loop's carry, as in the search
         return edges_from_profiles(X[:, :1] + offsets, contour_normals(X, True, None),
                                    jnp.float32(1.0), jnp.float32(0.0), polarity=0).movement
 
-    def column(v):
-        return jnp.broadcast_to(v[:, :1], (N_LANDMARKS, 2))
+    def mean_row(v):
+        return jnp.broadcast_to(jnp.mean(v, axis=1, keepdims=True), (N_LANDMARKS, 2))
 
     parts = {
-        "empty loop": lambda X: jnp.zeros_like(X),
-        "normals": lambda X: contour_normals(X, True, None),
-        "normals and profiles, four planes (the search)": lambda X: column(profiles(X, planar)),
-        "normals and profiles, one 16-byte gather a sample": lambda X: column(
-            profiles(X, quads)),
+        "empty loop": lambda X, im: jnp.zeros_like(X),
+        "normals": lambda X, im: contour_normals(X, True, None),
+        "normals and profiles, four planes (the search)": lambda X, im: mean_row(
+            profiles(X, lambda x, y: sample_planes(im[0], im[1], x, y))),
+        "normals and profiles, one 16-byte gather a sample": lambda X, im: mean_row(
+            profiles(X, lambda x, y: sample_packed(im[0], x, y))),
         "strongest edge of each profile": movement,
-        "shape: project, constrain, instance": lambda X: pdm.from_params(
+        "shape: project, constrain, instance": lambda X, im: pdm.from_params(
             pdm.constrain(pdm.to_params(X))),
-        "fitness of one instance (the search scores them after its loop)": lambda X: (
-            jnp.broadcast_to(fit_fn(edges, X, jnp.float32(5.0), 1.0), X.shape)),
+        "fitness of one instance (the search scores them after its loop)": lambda X, im: (
+            jnp.broadcast_to(fit_fn(im[2], X, jnp.float32(5.0), 1.0), X.shape)),
     }
     out = {}
     for name, step in parts.items():
-        def loop(X, step=step):
-            return lax.fori_loop(0, 20, lambda i, X: X + 1e-3 * step(X), X)
+        def loop(X, im, step=step):
+            return lax.fori_loop(0, 20, lambda i, X: X + 1e-3 * step(X, im), X)
 
-        out[name] = _common.time_call(jax.jit(loop), X0, repeats=7, inner=50)["median_s"] / 20
+        out[name] = _common.time_call(jax.jit(loop), X0, im, repeats=7,
+                                      inner=50)["median_s"] / 20
     batch = jnp.broadcast_to(X0, (20,) + X0.shape)
     out["fitness of 20 instances in one call, per instance"] = _common.time_call(
-        fit_fn, edges, batch, jnp.float32(5.0), 1.0, repeats=7, inner=50)["median_s"] / 20
+        fit_fn, im[2], batch, jnp.float32(5.0), 1.0, repeats=7, inner=50)["median_s"] / 20
     return out
 
 

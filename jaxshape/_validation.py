@@ -24,6 +24,8 @@ def as_float_array(x, name: str):
         if not jnp.issubdtype(x.dtype, jnp.floating):
             x = x.astype(jnp.float32)
         return x
+    if isinstance(x, jax.Array) and jnp.issubdtype(x.dtype, jnp.floating):
+        return x  # already what we return: no round trip through the host
     try:
         arr = np.asarray(x)
     except Exception as exc:  # ragged lists and the like

@@ -51,6 +51,7 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
@@ -449,7 +450,7 @@ def _check_pose(pose, batch: bool = False) -> Similarity2D:
     if jnp.ndim(pose.translation) != want + 1 or jnp.shape(pose.translation)[-1] != 2:
         raise ValueError(f"pose.translation: expected shape {'(P, 2)' if batch else '(2,)'}, "
                          f"got {jnp.shape(pose.translation)}")
-    if not bool(jnp.all(jnp.asarray(pose.scale) > 0)):
+    if not np.all(np.asarray(pose.scale) > 0):
         raise ValueError(f"pose.scale: expected > 0, got {pose.scale}")
     return pose
 

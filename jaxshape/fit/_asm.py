@@ -142,8 +142,9 @@ class ASMImage(eqx.Module):
     """An image prepared for ASM search: at every pyramid level (finest first), the smoothed
     grey levels (for the profiles) and the edge-strength image (for the fitness), packed
     for one-gather bilinear sampling (`jaxshape.image.PackedImage`); and, optionally, each
-    level's grey quads again as four planes (`jaxshape.image.quad_planes`), which a
-    single-shape search samples about twice as fast (`prepare_image` includes them)."""
+    level's grey quads again as four planes (`image._profiles.quad_planes`), which a
+    single-shape search samples about 25% faster (`benchmarks/perf_fitness.py`;
+    `prepare_image` includes them)."""
 
     grey: tuple[PackedImage, ...]
     edges: tuple[PackedImage, ...]

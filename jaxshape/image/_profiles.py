@@ -1,6 +1,7 @@
 """Bilinear image sampling and grey-level profiles along contour normals (Heap 1998, §2.2.3).
 
-One sampler serves profiles, edge evidence and the fitness function. It reads the image in a
+One sampler serves profiles, edge evidence and the fitness function (a single-shape ASM search
+reads the same quads laid out as planes, `sample_planes`). It reads the image in a
 *packed* layout: every pixel stores its 2x2 neighbourhood `(I[y, x], I[y, x+1], I[y+1, x],
 I[y+1, x+1])` as one row of a `(rows * cols, 4)` array, so a bilinear sample is one gather of
 16 contiguous bytes instead of four scattered ones, and the image is padded by replicating
@@ -171,9 +172,10 @@ def quad_planes(packed: PackedImage) -> Float[Array, "4 M"]:
 def sample_planes(packed: PackedImage, planes: Array, x: Array, y: Array, *,
                   clamp: bool = True) -> Array:
     """`sample_packed` reading the quads from `planes = quad_planes(packed)`: four scalar
-    gathers per sample instead of one 16-byte gather. The same values; on XLA CPU about
-    twice as fast for one shape's few thousand samples (an ASM search), where the
-    16-byte gather's per-element cost dominates, and slower for large batches."""
+    gathers per sample instead of one 16-byte gather, the same values. On XLA CPU it made a
+    single-shape ASM search (2,100 samples an iteration) about 25% faster
+    (`benchmarks/perf_fitness.py` times both); for large batches the 16-byte gather is
+    faster, so the fitness and the trackers keep it."""
     index, fx, fy = _quad_index(packed, x, y, clamp)
     dims = lax.GatherDimensionNumbers(
         offset_dims=(), collapsed_slice_dims=(0,), start_index_map=(0,)

@@ -292,16 +292,20 @@ def _asm_parts(pdm, prepared, start) -> dict:
 
     def profiles(X, sample):
         n = contour_normals(X, True, None)
-        return sample(X[:, 0, None] + offsets * n[:, 0, None],
-                      X[:, 1, None] + offsets * n[:, 1, None])
+        return sample(X[:, 0] + offsets[:, None] * n[:, 0],  # (K, N), as in the search
+                      X[:, 1] + offsets[:, None] * n[:, 1])
+
+    # The profiles come from the loop's carry, as in the search: here the start's own,
+    # sampled once (profiles along a constant ramp would tie every change).
+    profile0 = profiles(X0, lambda x, y: sample_planes(im[0], im[1], x, y))
 
     def movement(X, im):
-        # the profile comes from the loop's carry, as in the search
-        return edges_from_profiles(X[:, :1] + offsets, contour_normals(X, True, None),
-                                   jnp.float32(1.0), jnp.float32(0.0), polarity=0).movement
+        return edges_from_profiles(profile0 + (X[:, 0] - X0[:, 0]),
+                                   contour_normals(X, True, None), jnp.float32(1.0),
+                                   jnp.float32(0.0), polarity=0).movement
 
     def mean_row(v):
-        return jnp.broadcast_to(jnp.mean(v, axis=1, keepdims=True), (N_LANDMARKS, 2))
+        return jnp.broadcast_to(jnp.mean(v, axis=0)[:, None], (N_LANDMARKS, 2))
 
     parts = {
         "empty loop": lambda X, im: jnp.zeros_like(X),

@@ -138,6 +138,42 @@ def test_profile_edges_finds_a_sub_sample_edge():
     assert not bool(profile_edges(np.ones((1, 5)), min_strength=0.0).found[0])
 
 
+def _reference_peaks(profiles, spacing, min_strength, polarity):
+    """The peak rule written as a plain loop: the first largest change, its parabola vertex
+    where it is interior and a strict maximum; a profile with a NaN change finds nothing."""
+    out = []
+    for p in np.asarray(profiles, np.float64):
+        c = np.diff(p)
+        s = np.abs(c) if polarity == 0 else polarity * c
+        if np.isnan(s).any() or not s.max() > min_strength:
+            out.append((0.0, 0.0, False))
+            continue
+        j = int(np.argmax(s))
+        delta = 0.0
+        if 0 < j < len(s) - 1:
+            curv = s[j - 1] - 2 * s[j] + s[j + 1]
+            if curv < 0:
+                delta = float(np.clip(0.5 * (s[j - 1] - s[j + 1]) / curv, -0.5, 0.5))
+        out.append(((j + 0.5 + delta - len(s) / 2) * spacing, s[j], True))
+    return [np.array(v) for v in zip(*out)]
+
+
+@pytest.mark.parametrize("polarity", [0, 1, -1])
+def test_profile_edges_match_a_plain_loop_with_ties_flat_and_nan_profiles(polarity):
+    rng = np.random.default_rng(3)
+    profiles = rng.normal(size=(400, 21)).astype(np.float32)
+    profiles[:100] = np.round(profiles[:100])  # many tied peaks: the first one wins
+    profiles[100:110] = 0.0  # flat: nothing found
+    profiles[110:120, 7] = np.nan  # a NaN sample: nothing found
+    profiles[120:130] = np.arange(21.0)  # equal changes everywhere: the first, at the end
+    edges = volume_module._profile_edges_jit(
+        jnp.asarray(profiles), jnp.float32(1.5), jnp.float32(0.25), polarity=polarity)
+    distance, strength, found = _reference_peaks(profiles, 1.5, 0.25, polarity)
+    np.testing.assert_array_equal(np.asarray(edges.found), found)
+    np.testing.assert_allclose(np.asarray(edges.distance), distance, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(edges.strength), strength, atol=1e-6)
+
+
 def test_bad_inputs_name_the_argument():
     vol = np.zeros((4, 4, 4), np.float32)
     with pytest.raises(ValueError, match="volume"):

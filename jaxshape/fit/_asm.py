@@ -363,8 +363,8 @@ def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions,
 
     def observe(X):
         normals = contour_normals(X, opts.closed, opts.parts)
-        px = X[:, 0, None] + offsets * normals[:, 0, None]
-        py = X[:, 1, None] + offsets * normals[:, 1, None]
+        px = X[:, 0] + offsets[:, None] * normals[:, 0]  # (K, N), as edges_from_profiles
+        py = X[:, 1] + offsets[:, None] * normals[:, 1]
         return normals, sample(px, py)
 
     def body(state):

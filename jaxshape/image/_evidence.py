@@ -13,6 +13,8 @@ from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_positive_float
 from ..geometry import check_parts, contour_normals
+from ._peaks import check_polarity as _check_polarity
+from ._peaks import peak_changes
 from ._profiles import (
     PackedImage,
     as_packed,
@@ -38,44 +40,22 @@ class EdgeEvidence(NamedTuple):
     weight: Float[Array, " N"]
 
 
-def _check_polarity(polarity) -> int:
-    if isinstance(polarity, bool) or polarity not in (-1, 0, 1):
-        raise ValueError(f"polarity: expected -1, 0 or +1, got {polarity!r}")
-    return int(polarity)
-
-
 @functools.partial(jax.jit, static_argnames=("polarity",))
 def _strongest_edges(packed, points, normals, offsets, spacing, min_strength, *, polarity):
-    x = points[:, 0, None] + offsets * normals[:, 0, None]
-    y = points[:, 1, None] + offsets * normals[:, 1, None]
-    profile = sample_packed(packed, x, y)  # (N, K)
+    x = points[:, 0] + offsets[:, None] * normals[:, 0]
+    y = points[:, 1] + offsets[:, None] * normals[:, 1]
+    profile = sample_packed(packed, x, y)  # (K, N)
     return edges_from_profiles(profile, normals, spacing, min_strength, polarity=polarity)
 
 
 def edges_from_profiles(profile, normals, spacing, min_strength, *, polarity: int):
-    """`strongest_edges` given the grey-level profiles `(N, K)` already sampled at
-    `X_i + d_k n_i` (for callers that sample them their own way, e.g. an ASM search that
-    samples the next iteration's profiles as soon as it has the new instance)."""
-    change = profile[:, 1:] - profile[:, :-1]  # (N, K-1): change j sits at offset j + 1/2
-    strength = jnp.abs(change) if polarity == 0 else polarity * change
-    n_changes = strength.shape[1]
-    j = jnp.argmax(strength, axis=1)
-    peak = jnp.take_along_axis(strength, j[:, None], axis=1)[:, 0]
-    # Sub-pixel position: the vertex of the parabola through the peak and its neighbours.
-    left = jnp.take_along_axis(strength, jnp.maximum(j - 1, 0)[:, None], axis=1)[:, 0]
-    right = jnp.take_along_axis(strength, jnp.minimum(j + 1, n_changes - 1)[:, None], axis=1)[
-        :, 0
-    ]
-    curvature = left - 2.0 * peak + right
-    interior = (j > 0) & (j < n_changes - 1) & (curvature < 0)
-    delta = jnp.where(interior, 0.5 * (left - right) / jnp.where(interior, curvature, -1.0), 0.0)
-    delta = jnp.clip(delta, -0.5, 0.5)
-    position = j.astype(jnp.float32) + 0.5 + delta  # in sample units from the first sample
-    distance = (position - n_changes / 2) * spacing
-    found = peak > min_strength
-    weight = jnp.where(found, peak, 0.0)
-    movement = jnp.where(found[:, None], distance[:, None] * normals, 0.0)
-    return EdgeEvidence(movement, weight)
+    """`strongest_edges` given the grey-level profiles already sampled at `X_i + d_k n_i`,
+    laid out `(K, N)` (sample `k` of landmark `i` at `[k, i]`, as `_peaks.peak_changes` reads
+    them fastest), for callers that sample them their own way, e.g. an ASM search that
+    samples the next iteration's profiles as soon as it has the new instance."""
+    edges = peak_changes(profile, spacing, min_strength, polarity)
+    movement = jnp.where(edges.found[:, None], edges.distance[:, None] * normals, 0.0)
+    return EdgeEvidence(movement, edges.strength)
 
 
 def strongest_edges(

@@ -11,12 +11,11 @@ or uint8. Points are `(..., 3)` in `(x, y, z)` voxel coordinates, voxel `[k, j, 
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Shaped
+from jaxtyping import Array, Float, Shaped
 
 from .._validation import (
     ArrayIn,
@@ -26,6 +25,8 @@ from .._validation import (
     check_positive_int,
     is_tracer,
 )
+from ._peaks import ProfileEdges, peak_changes
+from ._peaks import check_polarity as _check_polarity
 
 # The chunk of the median filter's window stack, in bytes: 48x256x256 float32 volumes (12.6 MB)
 # are filtered in about nine-slice pieces, well under the ~200 MB the thesis's volume may need.
@@ -297,50 +298,9 @@ def preprocess_volume(
     return threshold_volume(filtered, threshold)
 
 
-class ProfileEdges(NamedTuple):
-    """The strongest edge along each of `N` intensity profiles.
-
-    - `distance`: `(N,)` signed distance from the profile's centre to the edge, along the
-      profile (in the unit of `spacing`); zero where no edge was found.
-    - `strength`: `(N,)` the edge's intensity change (>= 0 where found); zero where not.
-    - `found`: `(N,)` whether the peak change exceeds `min_strength`.
-    """
-
-    distance: Float[Array, " N"]
-    strength: Float[Array, " N"]
-    found: Bool[Array, " N"]
-
-
-def _check_polarity(polarity) -> int:
-    if isinstance(polarity, bool) or polarity not in (-1, 0, 1):
-        raise ValueError(f"polarity: expected -1, 0 or +1, got {polarity!r}")
-    return int(polarity)
-
-
-def _profile_edges(profiles, spacing, min_strength, polarity: int) -> ProfileEdges:
-    """Pure core of `profile_edges` (`polarity` a Python int)."""
-    change = profiles[:, 1:] - profiles[:, :-1]  # change j sits half-way between samples j, j+1
-    strength = jnp.abs(change) if polarity == 0 else polarity * change
-    n_changes = strength.shape[1]
-    j = jnp.argmax(strength, axis=1)
-    peak = jnp.take_along_axis(strength, j[:, None], axis=1)[:, 0]
-    left = jnp.take_along_axis(strength, jnp.maximum(j - 1, 0)[:, None], axis=1)[:, 0]
-    right = jnp.take_along_axis(strength, jnp.minimum(j + 1, n_changes - 1)[:, None], axis=1)
-    right = right[:, 0]
-    curvature = left - 2.0 * peak + right
-    interior = (j > 0) & (j < n_changes - 1) & (curvature < 0)
-    delta = jnp.where(interior, 0.5 * (left - right) / jnp.where(interior, curvature, -1.0), 0.0)
-    position = j.astype(profiles.dtype) + 0.5 + jnp.clip(delta, -0.5, 0.5)
-    found = peak > min_strength
-    distance = (position - (profiles.shape[1] - 1) / 2) * spacing
-    return ProfileEdges(
-        jnp.where(found, distance, 0.0), jnp.where(found, peak, 0.0), found
-    )
-
-
 @functools.partial(jax.jit, static_argnames="polarity")
 def _profile_edges_jit(profiles, spacing, min_strength, *, polarity):
-    return _profile_edges(profiles, spacing, min_strength, polarity)
+    return peak_changes(profiles.T, spacing, min_strength, polarity)
 
 
 def profile_edges(

@@ -34,13 +34,9 @@ from .._validation import (
     check_positive_float,
     is_tracer,
 )
-from ..image._volume import (
-    _check_polarity,
-    _pack_volume,
-    _profile_edges,
-    _sample_packed,
-    check_volume,
-)
+from ..image._peaks import check_polarity as _check_polarity
+from ..image._peaks import peak_changes
+from ..image._volume import _pack_volume, _sample_packed, check_volume
 from ._simplex import _angles_jit, _check_mesh_points, _internal_force, _step
 from ._topology import SimplexTopology, vertex_normals
 
@@ -137,9 +133,9 @@ def _image_force(
 ):
     """`β t_i n_i` from the volume packed by `_pack_volume` (of static `shape`)."""
     offsets = (jnp.arange(n_samples, dtype=jnp.float32) - (n_samples - 1) / 2) * spacing
-    samples = points[:, None, :] + offsets[None, :, None] * normals[:, None, :]
-    profiles = _sample_packed(quads, shape, samples)
-    edges = _profile_edges(profiles, spacing, min_strength, polarity)
+    samples = points[None, :, :] + offsets[:, None, None] * normals[None, :, :]
+    profiles = _sample_packed(quads, shape, samples)  # (K, V)
+    edges = peak_changes(profiles, spacing, min_strength, polarity)
     return beta * edges.distance[:, None] * normals
 
 

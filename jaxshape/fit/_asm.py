@@ -65,7 +65,6 @@ from .._validation import (
 from ..geometry import Similarity2D, check_parts, contour_normals
 from ..image import PackedImage
 from ..image._evidence import (
-    _check_polarity,
     _edge_image,
     _gaussian_taps,
     _smooth_axis,
@@ -73,6 +72,7 @@ from ..image._evidence import (
     edges_from_profiles,
 )
 from ..image._fitness import compiled_fitness
+from ..image._peaks import check_polarity as _check_polarity
 from ..image._profiles import (
     _pack,
     check_image,

@@ -43,7 +43,8 @@ from .._validation import (
     check_positive_int,
 )
 from ..geometry import Similarity3D
-from ..image._evidence import _check_polarity, _strongest_edges
+from ..image._evidence import _strongest_edges
+from ..image._peaks import check_polarity as _check_polarity
 from ..image._profiles import _pack, check_image, profile_offsets
 from ..models import AbstractShapeModel
 from ._camera import View, boundary_vertices, check_views

@@ -282,7 +282,12 @@ def _asm_parts(pdm, prepared, start) -> dict:
     from jaxshape.geometry import contour_normals
     from jaxshape.image._evidence import edges_from_profiles
     from jaxshape.image._fitness import compiled_fitness
-    from jaxshape.image._profiles import profile_offsets, sample_packed, sample_planes
+    from jaxshape.image._profiles import (
+        profile_offsets,
+        profile_points,
+        sample_packed,
+        sample_planes,
+    )
 
     offsets = profile_offsets(N_SAMPLES, 1.0)
     fit_fn = compiled_fitness(True, N_SAMPLES, 1.0, False, None)
@@ -292,8 +297,8 @@ def _asm_parts(pdm, prepared, start) -> dict:
 
     def profiles(X, sample):
         n = contour_normals(X, True, None)
-        return sample(X[:, 0] + offsets[:, None] * n[:, 0],  # (K, N), as in the search
-                      X[:, 1] + offsets[:, None] * n[:, 1])
+        at = profile_points(X, n, offsets)  # (K, N, 2), as in the search
+        return sample(at[..., 0], at[..., 1])
 
     # The profiles come from the loop's carry, as in the search: here the start's own,
     # sampled once (profiles along a constant ramp would tie every change).

@@ -79,6 +79,7 @@ from ..image._profiles import (
     half_length,
     margin_for,
     profile_offsets,
+    profile_points,
     quad_planes,
     sample_packed,
     sample_planes,
@@ -363,9 +364,8 @@ def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions,
 
     def observe(X):
         normals = contour_normals(X, opts.closed, opts.parts)
-        px = X[:, 0] + offsets[:, None] * normals[:, 0]  # (K, N), as edges_from_profiles
-        py = X[:, 1] + offsets[:, None] * normals[:, 1]
-        return normals, sample(px, py)
+        at = profile_points(X, normals, offsets)  # (K, N, 2), as edges_from_profiles reads
+        return normals, sample(at[..., 0], at[..., 1])
 
     def body(state):
         pose, b, x, X, normals, profile, it, _, shapes = state

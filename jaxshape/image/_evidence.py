@@ -22,6 +22,7 @@ from ._profiles import (
     check_profile_args,
     check_xy,
     profile_offsets,
+    profile_points,
     sample_packed,
 )
 
@@ -42,9 +43,8 @@ class EdgeEvidence(NamedTuple):
 
 @functools.partial(jax.jit, static_argnames=("polarity",))
 def _strongest_edges(packed, points, normals, offsets, spacing, min_strength, *, polarity):
-    x = points[:, 0] + offsets[:, None] * normals[:, 0]
-    y = points[:, 1] + offsets[:, None] * normals[:, 1]
-    profile = sample_packed(packed, x, y)  # (K, N)
+    at = profile_points(points, normals, offsets)
+    profile = sample_packed(packed, at[..., 0], at[..., 1])  # (K, N)
     return edges_from_profiles(profile, normals, spacing, min_strength, polarity=polarity)
 
 

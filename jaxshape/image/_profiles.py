@@ -227,6 +227,13 @@ def profile_offsets(n_samples: int, spacing) -> Array:
     return (jnp.arange(n_samples, dtype=jnp.float32) - (n_samples - 1) / 2) * spacing
 
 
+def profile_points(points, normals, offsets) -> Array:
+    """The profile sample points `X_i + d_k n_i`, `(K, N, D)` for `(N, D)` points and normals
+    and `(K,)` offsets: sample `k` of landmark (or vertex) `i` at `[k, i]`, the `(K, N)` layout
+    `_peaks.peak_changes` reduces fastest. Shared by the 2D searches and the 3D mesh fit."""
+    return points[None, :, :] + offsets[:, None, None] * normals[None, :, :]
+
+
 def check_profile_args(n_samples, spacing) -> tuple[int, float]:
     n_samples = _check_positive_int(n_samples, "n_samples", minimum=2)
     if is_tracer(spacing):

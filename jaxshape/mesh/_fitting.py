@@ -36,6 +36,7 @@ from .._validation import (
 )
 from ..image._peaks import check_polarity as _check_polarity
 from ..image._peaks import peak_changes
+from ..image._profiles import profile_offsets, profile_points
 from ..image._volume import _pack_volume, _sample_packed, check_volume
 from ._simplex import _angles_jit, _check_mesh_points, _internal_force, _step
 from ._topology import SimplexTopology, vertex_normals
@@ -132,8 +133,7 @@ def _image_force(
     quads, shape, points, normals, spacing, min_strength, beta, n_samples, polarity
 ):
     """`β t_i n_i` from the volume packed by `_pack_volume` (of static `shape`)."""
-    offsets = (jnp.arange(n_samples, dtype=jnp.float32) - (n_samples - 1) / 2) * spacing
-    samples = points[None, :, :] + offsets[:, None, None] * normals[None, :, :]
+    samples = profile_points(points, normals, profile_offsets(n_samples, spacing))
     profiles = _sample_packed(quads, shape, samples)  # (K, V)
     edges = peak_changes(profiles, spacing, min_strength, polarity)
     return beta * edges.distance[:, None] * normals

@@ -2,9 +2,25 @@
 on CPU), jaxtyping runtime checks on the package, and a seeded `getkey` fixture."""
 
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+# One persistent compilation cache for this run, made by the process that starts pytest and
+# inherited by its xdist workers and by the benchmark, CLI and notebook processes they start:
+# many of them compile the same programs (the lamp models, the fitness, the searches), which
+# is most of a quick benchmark's time on 2 cores. The cache is keyed on the program, the
+# compile options and the jaxlib version, so a hit runs the very executable a compile would
+# give; it starts empty and is removed when the run ends. A user's own
+# JAX_COMPILATION_CACHE_DIR is left alone.
+_RUN_CACHE = None
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _RUN_CACHE = tempfile.mkdtemp(prefix="jaxshape-test-compile-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _RUN_CACHE
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -42,3 +58,8 @@ def shared_data():
     if not os.path.isdir(DATA):
         pytest.skip(f"real data folder {DATA} is missing (it lives beside the project)")
     return DATA
+
+
+def pytest_unconfigure(config):
+    if _RUN_CACHE is not None:
+        shutil.rmtree(_RUN_CACHE, ignore_errors=True)

@@ -60,6 +60,23 @@ def shared_data():
     return DATA
 
 
+# The suite runs one file per xdist worker (`--dist loadfile`), handed out in collection order
+# as workers free up, so a long file collected last leaves the other workers idle while it
+# runs. These files and the notebooks take one to seven minutes each on 2 cores (the
+# `--durations` table of a full run); they go first, so the run ends on short files.
+_LONGEST_FIRST = ("test_hpdm_bench.py", "test_scale.py", "test_pivots_bench.py", "test_cli.py",
+                  ".ipynb", "test_hpdm.py", "test_pivots.py", "test_robustness_bench.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item):
+        name = item.path.name
+        return next((i for i, end in enumerate(_LONGEST_FIRST) if name.endswith(end)),
+                    len(_LONGEST_FIRST))
+
+    items[:] = sorted(items, key=rank)  # stable: a file's tests keep their order
+
+
 def pytest_unconfigure(config):
     if _RUN_CACHE is not None:
         shutil.rmtree(_RUN_CACHE, ignore_errors=True)

@@ -25,7 +25,7 @@ lint: $(STAMP)
 
 # pytest exits 5 when it collected no test: treat that as a failure, never a pass.
 test: lint
-	$(BIN)/python -m pytest --nbmake -q -n auto --maxprocesses 4 --dist loadfile; code=$$?; \
+	$(BIN)/python -m pytest --nbmake -q -n auto --maxprocesses 4 --dist loadfile --no-loadscope-reorder; code=$$?; \
 	if [ $$code -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$code
 

@@ -60,10 +60,12 @@ def shared_data():
     return DATA
 
 
-# The suite runs one file per xdist worker (`--dist loadfile`), handed out in collection order
-# as workers free up, so a long file collected last leaves the other workers idle while it
-# runs. These files and the notebooks take one to seven minutes each on 2 cores (the
-# `--durations` table of a full run); they go first, so the run ends on short files.
+# `make test` runs one file per xdist worker (`--dist loadfile --no-loadscope-reorder`),
+# handed out in collection order as workers free up, so a long file collected last leaves the
+# other workers idle while it runs. (xdist's own reordering puts the files with the most tests
+# first, which sent the one-test notebooks to the end.) These files and the notebooks take
+# one to seven minutes each on 2 cores (the `--durations` table of a full run); they go
+# first, so the run ends on short files.
 _LONGEST_FIRST = ("test_hpdm_bench.py", "test_scale.py", "test_pivots_bench.py", "test_cli.py",
                   ".ipynb", "test_hpdm.py", "test_pivots.py", "test_robustness_bench.py")
 

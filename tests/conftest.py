@@ -1,5 +1,6 @@
 """Test-wide settings: strict dtype promotion, four fake CPU devices (so sharded code is tested
-on CPU), jaxtyping runtime checks on the package, and a seeded `getkey` fixture."""
+on CPU), jaxtyping runtime checks on the package, a seeded `getkey` fixture, one compilation
+cache for the whole run, and the longest files collected first."""
 
 import os
 import shutil
@@ -64,8 +65,8 @@ def shared_data():
 # handed out in collection order as workers free up, so a long file collected last leaves the
 # other workers idle while it runs. (xdist's own reordering puts the files with the most tests
 # first, which sent the one-test notebooks to the end.) These files and the notebooks take
-# one to seven minutes each on 2 cores (the `--durations` table of a full run); they go
-# first, so the run ends on short files.
+# from a third of a minute to seven minutes each on 2 cores (the `--durations` table of a
+# full run); they go first, so the run ends on short files.
 _LONGEST_FIRST = ("test_hpdm_bench.py", "test_scale.py", "test_pivots_bench.py", "test_cli.py",
                   ".ipynb", "test_hpdm.py", "test_pivots.py", "test_robustness_bench.py")
 

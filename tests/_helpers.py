@@ -21,6 +21,23 @@ def all_finite(obj) -> bool:
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PNG = b"\x89PNG\r\n\x1a\n"
 
+# The suite compiles without LLVM's optimisation passes (set in conftest.py; see there).
+FAST_COMPILE = "--xla_backend_optimization_level=0"
+
+
+def subprocess_env(*, device_count: int | None = None, optimised: bool = False, **extra):
+    """The environment for a Python subprocess: this process's, with its XLA flags kept but
+    for `--xla_force_host_platform_device_count` set to `device_count` (when given), and,
+    with `optimised`, XLA's default optimisation level instead of the suite's fast compile
+    (for a run whose time is spent running, not compiling); plus `extra` variables."""
+    flags = os.environ.get("XLA_FLAGS", "").split()
+    if device_count is not None:
+        flags = [f for f in flags if not f.startswith("--xla_force_host_platform_device_count")]
+        flags.append(f"--xla_force_host_platform_device_count={device_count}")
+    if optimised:
+        flags = [f for f in flags if f != FAST_COMPILE]
+    return {**os.environ, "XLA_FLAGS": " ".join(flags), **extra}
+
 
 def run_quick(script, tmp_path, timeout=400):
     """Run `benchmarks/<script> --quick` with JSON and PNG output into `tmp_path`; check it

@@ -6,7 +6,17 @@ import os
 import shutil
 import tempfile
 
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
+from _helpers import FAST_COMPILE  # plain Python: imports no JAX
+
+# The suite compiles with `--xla_backend_optimization_level=0`, without LLVM's optimisation
+# passes: about half the compile time, and compiling is most of the suite's time (a quick
+# chapter benchmark spends three quarters of its time in it). The kernels run slower but
+# compute the same operations; results agree to rounding (last bits; an iterative fit such
+# as EM can move further, as it can between machines). The workers and the benchmark, CLI
+# and notebook processes they start inherit it; a run whose time is spent running asks for
+# XLA's default (`_helpers.subprocess_env(optimised=True)`). Benchmarks, the demo and users
+# get XLA's default. A user's own XLA_FLAGS are left alone.
+os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count=4 {FAST_COMPILE}")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 # One persistent compilation cache for this run, made by the process that starts pytest and

@@ -372,8 +372,9 @@ def test_step_is_one_frame_of_run(scene, runs):
 
 
 def test_refiner_hook(scene):
-    """A refiner that is the identity changes nothing; one that moves every particle onto the
-    true state raises the fitness to the truth's, so its output is what gets measured."""
+    """A refiner that is the identity changes no particle (the scores only by rounding); one
+    that moves every particle onto the true state raises the fitness to the truth's, so its
+    output is what gets measured."""
     pdm, frames, target = scene["pdm"], scene["still"], jnp.asarray(scene["still_state"])
     key = jax.random.key(11)
     base = _tracker(pdm)
@@ -381,8 +382,11 @@ def test_refiner_hook(scene):
     ref = base.run(key, frames, init, keep_populations=True)
     identity = _tracker(pdm, refiner=Toward(target, jnp.float32(0.0)))
     same = identity.run(key, frames, init, keep_populations=True)
-    for name in ("states", "log_weights", "mean_state", "modal_fitness", "mean_fitness"):
-        np.testing.assert_array_equal(getattr(same, name), getattr(ref, name))
+    # The same particles; the scores to rounding (with a refiner the run is another compiled
+    # program, whose float reductions XLA may order differently).
+    np.testing.assert_array_equal(same.states, ref.states)
+    for name in ("log_weights", "mean_state", "modal_fitness", "mean_fitness"):
+        np.testing.assert_allclose(getattr(same, name), getattr(ref, name), rtol=1e-6, atol=1e-5)
     onto = eqx.tree_at(lambda t: t.refiner.alpha, identity, jnp.float32(1.0))
     moved = onto.run(key, frames, init, keep_populations=True)
     np.testing.assert_allclose(moved.states, np.broadcast_to(target, moved.states.shape),

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _helpers import subprocess_env
 from _scale_scene import SETTINGS, frames, init, sweep_fn, sweep_keys, tracker
 
 from jaxshape import track
@@ -109,7 +110,7 @@ def _free_port() -> int:
 def test_a_two_process_sweep_returns_the_one_process_numbers(tmp_path):
     out = tmp_path / "grid.npz"
     port = _free_port()
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=1"}
+    env = subprocess_env(device_count=1)  # the same compile options as the one-process run
     script = os.path.join(HERE, "_two_process_sweep.py")
     procs = [subprocess.Popen([sys.executable, script, str(rank), str(port), str(out)],
                               cwd=HERE, env=env, stdout=subprocess.PIPE,
@@ -132,7 +133,7 @@ def test_ten_thousand_frames_in_bounded_memory():
     adaptive mmap threshold lets freed frame chunks fragment the heap (resident memory
     then creeps up by about half a chunk per chunk with nothing held), so the run fixes the
     threshold: what is measured is what the program keeps."""
-    env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "131072"}
+    env = subprocess_env(optimised=True, MALLOC_MMAP_THRESHOLD_="131072")  # it runs for minutes
     out = subprocess.run([sys.executable, os.path.join(HERE, "_long_run.py"), "10000", "500",
                           "256"], cwd=HERE, capture_output=True, text=True, timeout=900,
                          env=env)

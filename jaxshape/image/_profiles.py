@@ -230,7 +230,8 @@ def profile_offsets(n_samples: int, spacing) -> Array:
 def profile_points(points, normals, offsets) -> Array:
     """The profile sample points `X_i + d_k n_i`, `(K, N, D)` for `(N, D)` points and normals
     and `(K,)` offsets: sample `k` of landmark (or vertex) `i` at `[k, i]`, the `(K, N)` layout
-    `_peaks.peak_changes` reduces fastest. Shared by the 2D searches and the 3D mesh fit."""
+    `_peaks.peak_changes` reduces fastest. Shared by the 2D searches, `sample_profiles` and the
+    3D mesh fit."""
     return points[None, :, :] + offsets[:, None, None] * normals[None, :, :]
 
 
@@ -253,9 +254,8 @@ def margin_for(n_samples: int, spacing: float) -> int:
 
 @jax.jit
 def _sample_profiles(packed, points, normals, offsets):
-    x = points[..., 0, None] + offsets * normals[..., 0, None]
-    y = points[..., 1, None] + offsets * normals[..., 1, None]
-    return sample_packed(packed, x, y)
+    at = profile_points(points, normals, offsets)  # (K, N, 2)
+    return sample_packed(packed, at[..., 0], at[..., 1]).T
 
 
 def sample_profiles(

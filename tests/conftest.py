@@ -1,6 +1,6 @@
 """Test-wide settings: strict dtype promotion, four fake CPU devices (so sharded code is tested
-on CPU), jaxtyping runtime checks on the package, a seeded `getkey` fixture, one compilation
-cache for the whole run, and the longest files collected first."""
+on CPU), a fast compile, jaxtyping runtime checks on the package, a seeded `getkey` fixture,
+one compilation cache for the whole run, and the longest files collected first."""
 
 import os
 import shutil
@@ -9,8 +9,9 @@ import tempfile
 from _helpers import FAST_COMPILE  # plain Python: imports no JAX
 
 # The suite compiles with `--xla_backend_optimization_level=0`, without LLVM's optimisation
-# passes: about half the compile time, and compiling is most of the suite's time (a quick
-# chapter benchmark spends three quarters of its time in it). The kernels run slower but
+# passes, and compiling is most of the suite's time: `benchmarks/fig4_13.py --quick` took 59 s
+# at XLA's default, 29 s with this flag and 14 s with every program already in a compilation
+# cache (back to back on the 2-core VM, 2026-12-17). The kernels run slower but
 # compute the same operations; results agree to rounding (last bits; an iterative fit such
 # as EM can move further, as it can between machines). The workers and the benchmark, CLI
 # and notebook processes they start inherit it; a run whose time is spent running asks for

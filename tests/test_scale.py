@@ -133,7 +133,8 @@ def test_ten_thousand_frames_in_bounded_memory():
     adaptive mmap threshold lets freed frame chunks fragment the heap (resident memory
     then creeps up by about half a chunk per chunk with nothing held), so the run fixes the
     threshold: what is measured is what the program keeps."""
-    env = subprocess_env(optimised=True, MALLOC_MMAP_THRESHOLD_="131072")  # it runs for minutes
+    # Its time goes to running 10,000 frames, not compiling: XLA's default optimisation.
+    env = subprocess_env(optimised=True, MALLOC_MMAP_THRESHOLD_="131072")
     out = subprocess.run([sys.executable, os.path.join(HERE, "_long_run.py"), "10000", "500",
                           "256"], cwd=HERE, capture_output=True, text=True, timeout=900,
                          env=env)

@@ -18,6 +18,14 @@ def is_tracer(x) -> bool:
     return isinstance(x, jax.core.Tracer)
 
 
+def is_float32(x) -> bool:
+    """Whether `x` is a float32 JAX array (or tracer) that is not weakly typed: one that
+    `jnp.asarray(x, jnp.float32)` would return unchanged in type, so also in a jitted
+    function's cache key (a weakly typed float32, e.g. `jnp.full(3, 0.5)`, compiles anew)."""
+    return isinstance(x, (jax.Array, jax.core.Tracer)) and x.dtype == jnp.float32 and not (
+        getattr(x, "weak_type", False))
+
+
 def as_float_array(x, name: str):
     """`x` as a floating JAX array (float32 unless it already is a float of another width)."""
     if is_tracer(x):
@@ -43,13 +51,16 @@ def as_float_array(x, name: str):
     return jnp.asarray(arr)
 
 
-def check_finite(x, name: str) -> None:
+def check_finite(x, name: str) -> np.ndarray | None:
+    """Raise unless every entry of `x` is finite; return `x` as read on the host (None for
+    a tracer, which cannot be checked) so that callers checking more need not read it again."""
     if is_tracer(x):
-        return
+        return None
     arr = np.asarray(x)
-    if arr.size and not np.all(np.isfinite(arr)):
-        bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
+    if arr.size and not np.isfinite(arr).all():
+        bad = int(arr.size - np.count_nonzero(np.isfinite(arr)))
         raise ValueError(f"{name}: expected finite values, got {bad} NaN or infinite entries")
+    return arr
 
 
 def check_points(x, name: str, *, rank: int, dims=(2, 3), n_landmarks: int | None = None):

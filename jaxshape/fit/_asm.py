@@ -51,7 +51,6 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
@@ -62,8 +61,9 @@ from .._validation import (
     check_finite,
     check_positive_float,
     check_positive_int,
+    is_float32,
 )
-from ..geometry import Similarity2D, check_parts, contour_normals
+from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
 from ..image import PackedImage
 from ..image._evidence import (
     _edge_image,
@@ -451,31 +451,15 @@ def _check_model(model):
     return model
 
 
-def _check_pose(pose, batch: bool = False) -> Similarity2D:
-    if not isinstance(pose, Similarity2D):
-        raise ValueError(f"pose: expected a jaxshape.geometry.Similarity2D, got "
-                         f"{type(pose).__name__}")
-    for name in ("translation", "scale", "angle"):
-        leaf = as_float_array(getattr(pose, name), f"pose.{name}")
-        check_finite(leaf, f"pose.{name}")
-    want = 1 if batch else 0
-    if jnp.ndim(pose.translation) != want + 1 or jnp.shape(pose.translation)[-1] != 2:
-        raise ValueError(f"pose.translation: expected shape {'(P, 2)' if batch else '(2,)'}, "
-                         f"got {jnp.shape(pose.translation)}")
-    if not np.all(np.asarray(pose.scale) > 0):
-        raise ValueError(f"pose.scale: expected > 0, got {pose.scale}")
-    return pose
-
-
 def _check_b(model, b, batch_shape=()):
     if b is None:
         return jnp.zeros(batch_shape + (model.n_params,), jnp.float32)
     b = as_float_array(b, "b")
-    check_finite(b, "b")
     if b.shape != batch_shape + (model.n_params,):
         raise ValueError(f"b: expected shape {batch_shape + (model.n_params,)} (the model has "
                          f"{model.n_params} parameters), got {tuple(b.shape)}")
-    return jnp.asarray(b, jnp.float32)
+    check_finite(b, "b")
+    return b if is_float32(b) else jnp.asarray(b, jnp.float32)
 
 
 def _options(model, kwargs) -> ASMOptions:
@@ -531,7 +515,7 @@ def asm(
     model = _check_model(model)
     opts = _options(model, options)
     prepared = _image_for(image, levels, sigma, full_strength, opts)
-    pose = _check_pose(pose)
+    pose = check_similarity2d(pose)
     b = _check_b(model, b)
     return _asm_search_jit(model, prepared, pose, b, opts)
 
@@ -598,7 +582,7 @@ def asm_track(
     levels = check_positive_int(levels, "levels")
     sigma = check_positive_float(sigma, "sigma", allow_zero=True)
     full_strength = check_positive_float(full_strength, "full_strength")
-    pose = _check_pose(pose)
+    pose = check_similarity2d(pose)
     b = _check_b(model, b)
     margin = max(24, margin_for(opts.n_samples, opts.spacing))
     return _track_jit(model, jnp.asarray(frames, jnp.float32), pose, b, opts, levels, sigma,

@@ -51,7 +51,7 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from .._validation import check_finite, check_positive_float, check_positive_int
-from ..geometry import Similarity2D, check_parts, contour_normals
+from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
 from ..image._evidence import _strongest_edges, edge_image
 from ..image._fitness import _fitness_impl
 from ..image._profiles import (
@@ -264,25 +264,6 @@ def _refine_core(model, image, edges, pose, b, sigma, temperature, prior, opts, 
     return jax.vmap(one)(pose, b) if batched else one(pose, b)
 
 
-def _check_pose(pose, name, batch):
-    """A `Similarity2D` with leaves `(*batch, 2)`, `(*batch,)`, `(*batch,)`, finite, `s > 0`."""
-    if not isinstance(pose, Similarity2D):
-        raise ValueError(f"{name}: expected a geometry.Similarity2D, got {type(pose).__name__}")
-    leaves = [jnp.asarray(v, jnp.float32) for v in (pose.translation, pose.scale, pose.angle)]
-    lead = leaves[1].shape if batch else ()
-    if batch and len(lead) != 1:
-        raise ValueError(f"{name}: expected poses with one leading axis, scale shape "
-                         f"{tuple(leaves[1].shape)}")
-    for leaf, want, what in zip(leaves, (lead + (2,), lead, lead), ("translation", "scale",
-                                                                    "angle")):
-        if leaf.shape != want:
-            raise ValueError(f"{name}: expected {what} of shape {want}, got {leaf.shape}")
-        check_finite(leaf, f"{name}.{what}")
-    if not np.all(np.asarray(leaves[1]) > 0):
-        raise ValueError(f"{name}: expected scale > 0, got {np.asarray(leaves[1])}")
-    return jax.tree.unflatten(jax.tree.structure(pose), leaves)  # batched: skip __init__
-
-
 def _prepare(model, image, pose, b, energy, solver, n_steps, n_samples, spacing, sigma,
              temperature, prior, closed, rtol, atol, n_outer, edges, parts, batch):
     if not isinstance(model, AbstractShapeModel):
@@ -308,7 +289,7 @@ def _prepare(model, image, pose, b, energy, solver, n_steps, n_samples, spacing,
     prior = check_positive_float(prior, "prior", allow_zero=True)
     rtol = check_positive_float(rtol, "rtol")
     atol = check_positive_float(atol, "atol")
-    pose = _check_pose(pose, "poses" if batch else "pose", batch)
+    pose = check_similarity2d(pose, "poses" if batch else "pose", batch=batch)
     lead = pose.scale.shape
     if b is None:
         b = jnp.zeros(lead + (model.n_params,), jnp.float32)

@@ -22,5 +22,6 @@ from ._procrustes import tangent_scale as tangent_scale
 from ._similarity import AbstractSimilarity as AbstractSimilarity
 from ._similarity import Similarity2D as Similarity2D
 from ._similarity import Similarity3D as Similarity3D
+from ._similarity import check_similarity2d as check_similarity2d
 from ._similarity import estimate_similarity as estimate_similarity
 from ._similarity import rotation_matrix_3d as rotation_matrix_3d

@@ -10,11 +10,12 @@ from __future__ import annotations
 import abc
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._validation import ArrayIn, check_shape
+from .._validation import ArrayIn, as_float_array, check_finite, check_shape, is_float32
 
 
 class AbstractSimilarity(eqx.Module):
@@ -97,6 +98,35 @@ class Similarity2D(AbstractSimilarity):
         return Similarity2D(
             self.apply(other.translation), self.scale * other.scale, self.angle + other.angle
         )
+
+
+def check_similarity2d(pose, name: str = "pose", *, batch: bool = False) -> Similarity2D:
+    """`pose` checked at an entry point: a `Similarity2D` whose translation is `(2,)` and
+    whose scale and angle are scalars (with `batch`, every leaf has one more leading axis
+    `P`), finite, with scale > 0. Returns it with strongly typed float32 leaves (through the
+    pytree, so a batched pose skips `__init__`; one compilation of the caller's jitted search
+    whatever the input's dtypes). Each leaf is read on the host once, and a pose whose leaves
+    are float32 already is returned as it is: the checks cost a fraction of a single-shape
+    search. Errors name `name` and the leaf."""
+    if not isinstance(pose, Similarity2D):
+        raise ValueError(f"{name}: expected a jaxshape.geometry.Similarity2D, got "
+                         f"{type(pose).__name__}")
+    fields = ("translation", "scale", "angle")
+    leaves = [as_float_array(getattr(pose, f), f"{name}.{f}") for f in fields]
+    lead = leaves[1].shape if batch else ()
+    if batch and len(lead) != 1:
+        raise ValueError(f"{name}: expected poses with one leading axis, got scale of shape "
+                         f"{tuple(lead)}")
+    for leaf, want, f in zip(leaves, (lead + (2,), lead, lead), fields):
+        if leaf.shape != want:
+            raise ValueError(f"{name}.{f}: expected shape {want}, got {tuple(leaf.shape)}")
+    host = [check_finite(leaf, f"{name}.{f}") for leaf, f in zip(leaves, fields)]
+    if host[1] is not None and not (host[1] > 0).all():
+        raise ValueError(f"{name}.scale: expected > 0, got {host[1]}")
+    leaves = [v if is_float32(v) else jnp.asarray(v, jnp.float32) for v in leaves]
+    if all(v is getattr(pose, f) for v, f in zip(leaves, fields)):
+        return pose
+    return jax.tree.unflatten(jax.tree.structure(pose), leaves)
 
 
 class Similarity3D(AbstractSimilarity):

@@ -166,3 +166,22 @@ def test_mode_shapes_follow_the_protocol(getkey):
     np.testing.assert_allclose(pdm.to_params(modes[2])[1], 2 * pdm.sd[1], rtol=1e-4)
     with pytest.raises(ValueError, match="mode: expected an index"):
         pdm.mode_shapes(3)
+
+
+def test_check_params_names_the_argument_and_returns_strong_float32():
+    from jaxshape.models._base import check_params
+
+    pdm = m.PDM(jnp.zeros((4, 2)), jnp.eye(8, 3), jnp.ones(3), jnp.ones(8))
+    np.testing.assert_array_equal(check_params(pdm, None, batch_shape=(2,)), np.zeros((2, 3)))
+    b = jnp.zeros(3, jnp.float32)
+    assert check_params(pdm, b) is b  # already what it returns: not copied
+    weak = check_params(pdm, jnp.full(3, 0.5))
+    assert weak.dtype == jnp.float32 and not weak.weak_type
+    assert check_params(pdm, [1, 2, 3]).dtype == jnp.float32
+    for bad, match in (
+        (jnp.zeros(4), r"bs: expected shape \(3,\) \(the model has 3 parameters\)"),
+        (jnp.array([0.0, np.nan, 1.0]), "bs: expected finite values, got 1"),
+        (["a", "b", "c"], "bs: expected a numeric array"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            check_params(pdm, bad, "bs")

@@ -61,7 +61,6 @@ from .._validation import (
     check_finite,
     check_positive_float,
     check_positive_int,
-    is_float32,
 )
 from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
 from ..image import PackedImage
@@ -84,6 +83,7 @@ from ..image._profiles import (
 )
 from ..image._pyramid import pyramid_levels
 from ..models import AbstractShapeModel
+from ..models._base import check_params
 
 WEIGHTINGS = ("none", "weighted", "directional")
 SHAPE_UPDATES = ("exact", "diagonal")
@@ -451,17 +451,6 @@ def _check_model(model):
     return model
 
 
-def _check_b(model, b, batch_shape=()):
-    if b is None:
-        return jnp.zeros(batch_shape + (model.n_params,), jnp.float32)
-    b = as_float_array(b, "b")
-    if b.shape != batch_shape + (model.n_params,):
-        raise ValueError(f"b: expected shape {batch_shape + (model.n_params,)} (the model has "
-                         f"{model.n_params} parameters), got {tuple(b.shape)}")
-    check_finite(b, "b")
-    return b if is_float32(b) else jnp.asarray(b, jnp.float32)
-
-
 def _options(model, kwargs) -> ASMOptions:
     opts = ASMOptions(**kwargs)
     if opts.parts is not None:
@@ -516,7 +505,7 @@ def asm(
     opts = _options(model, options)
     prepared = _image_for(image, levels, sigma, full_strength, opts)
     pose = check_similarity2d(pose)
-    b = _check_b(model, b)
+    b = check_params(model, b)
     return _asm_search_jit(model, prepared, pose, b, opts)
 
 
@@ -583,7 +572,7 @@ def asm_track(
     sigma = check_positive_float(sigma, "sigma", allow_zero=True)
     full_strength = check_positive_float(full_strength, "full_strength")
     pose = check_similarity2d(pose)
-    b = _check_b(model, b)
+    b = check_params(model, b)
     margin = max(24, margin_for(opts.n_samples, opts.spacing))
     return _track_jit(model, jnp.asarray(frames, jnp.float32), pose, b, opts, levels, sigma,
                       jnp.float32(full_strength), margin)

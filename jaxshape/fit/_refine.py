@@ -50,7 +50,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-from .._validation import check_finite, check_positive_float, check_positive_int
+from .._validation import check_positive_float, check_positive_int
 from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
 from ..image._evidence import _strongest_edges, edge_image
 from ..image._fitness import _fitness_impl
@@ -62,6 +62,7 @@ from ..image._profiles import (
     margin_for,
 )
 from ..models import AbstractShapeModel
+from ..models._base import check_params
 
 _SOLVERS = {"fitness": ("bfgs", "nonlinear_cg"),
             "least_squares": ("levenberg_marquardt", "gauss_newton")}
@@ -290,15 +291,7 @@ def _prepare(model, image, pose, b, energy, solver, n_steps, n_samples, spacing,
     rtol = check_positive_float(rtol, "rtol")
     atol = check_positive_float(atol, "atol")
     pose = check_similarity2d(pose, "poses" if batch else "pose", batch=batch)
-    lead = pose.scale.shape
-    if b is None:
-        b = jnp.zeros(lead + (model.n_params,), jnp.float32)
-    name = "bs" if batch else "b"
-    b = jnp.asarray(b, jnp.float32)
-    if b.shape != lead + (model.n_params,):
-        raise ValueError(f"{name}: expected shape {lead + (model.n_params,)} (model.n_params = "
-                         f"{model.n_params}), got {tuple(b.shape)}")
-    check_finite(b, name)
+    b = check_params(model, b, "bs" if batch else "b", pose.scale.shape)
     if edges is None:
         edges = edge_image(image)
     else:

@@ -15,7 +15,23 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._validation import as_float_array, check_finite, is_float32
 from ..geometry import AbstractSimilarity, align_shapes, estimate_similarity
+
+
+def check_params(model, b, name: str = "b", batch_shape: tuple = ()):
+    """Shape parameters `b` for `model` checked at an entry point: shape
+    `batch_shape + (model.n_params,)`, finite, as strongly typed float32 (passed through when
+    already so: no copy, and one compilation of the caller's jitted search whatever the
+    input's dtype); zeros when `b` is None. Errors name `name`."""
+    if b is None:
+        return jnp.zeros(batch_shape + (model.n_params,), jnp.float32)
+    b = as_float_array(b, name)
+    if b.shape != batch_shape + (model.n_params,):
+        raise ValueError(f"{name}: expected shape {batch_shape + (model.n_params,)} (the model "
+                         f"has {model.n_params} parameters), got {tuple(b.shape)}")
+    check_finite(b, name)
+    return b if is_float32(b) else jnp.asarray(b, jnp.float32)
 
 
 @eqx.filter_jit

@@ -254,11 +254,6 @@ def measure_asm(key, n_modes: int = 16) -> dict:
     out["search_20_iterations_no_history"] = _common.time_call(
         functools.partial(search, options=fit.ASMOptions(n_iter=20, tol=0.0, history=False)),
         pdm, prepared, start, b0, repeats=9, inner=200)
-    # The same search from the packed quads alone (an ASMImage without planes).
-    quads = fit.ASMImage(prepared.grey, prepared.edges)
-    out["search_20_iterations_quads"] = _common.time_call(
-        functools.partial(search, options=fit.ASMOptions(n_iter=20, tol=0.0)), pdm, quads,
-        start, b0, repeats=9, inner=200)
     checked = functools.partial(fit.asm, n_iter=20, tol=0.0)
     out["asm_20_iterations_checked"] = _common.time_call(checked, pdm, prepared, start, b0,
                                                          repeats=9, inner=100)
@@ -292,15 +287,15 @@ def _asm_parts(pdm, prepared, start) -> dict:
     fit_fn = compiled_fitness(True, N_SAMPLES, 1.0, False, None)
     X0 = start.apply(pdm.mean)
     # The image is an argument of each loop (as in the search), not a baked-in constant.
-    im = (prepared.grey[0], prepared.planes[0], prepared.edges[0])
+    im = (prepared.grey[0], prepared.edges[0])
 
-    def profiles(X, grey, planes):
-        # (K, N), sampled as the search samples them (from the planes, or the packed quads)
-        return profiles_along(grey, X, contour_normals(X, True, None), N_SAMPLES, 1.0, planes)
+    def profiles(X, grey):
+        # (K, N), sampled as the search samples them
+        return profiles_along(grey, X, contour_normals(X, True, None), N_SAMPLES, 1.0)
 
     # The profiles come from the loop's carry, as in the search: here the start's own,
     # sampled once (profiles along a constant ramp would tie every change).
-    profile0 = profiles(X0, im[0], im[1])
+    profile0 = profiles(X0, im[0])
 
     def movement(X, im):
         return edges_from_profiles(profile0 + (X[:, 0] - X0[:, 0]),
@@ -313,15 +308,12 @@ def _asm_parts(pdm, prepared, start) -> dict:
     parts = {
         "empty loop": lambda X, im: jnp.zeros_like(X),
         "normals": lambda X, im: contour_normals(X, True, None),
-        "normals and profiles, four planes (the search)": lambda X, im: mean_row(
-            profiles(X, im[0], im[1])),
-        "normals and profiles, one 16-byte gather a sample": lambda X, im: mean_row(
-            profiles(X, im[0], None)),
+        "normals and profiles": lambda X, im: mean_row(profiles(X, im[0])),
         "strongest edge of each profile": movement,
         "shape: project, constrain, instance": lambda X, im: pdm.from_params(
             pdm.constrain(pdm.to_params(X))),
         "fitness of one instance (the search scores them after its loop)": lambda X, im: (
-            jnp.broadcast_to(fit_fn(im[2], X, jnp.float32(5.0), 1.0), X.shape)),
+            jnp.broadcast_to(fit_fn(im[1], X, jnp.float32(5.0), 1.0), X.shape)),
     }
     out = {}
     for name, step in parts.items():
@@ -332,7 +324,7 @@ def _asm_parts(pdm, prepared, start) -> dict:
                                       inner=50)["median_s"] / 20
     batch = jnp.broadcast_to(X0, (20,) + X0.shape)
     out["fitness of 20 instances in one call, per instance"] = _common.time_call(
-        fit_fn, im[2], batch, jnp.float32(5.0), 1.0, repeats=7, inner=50)["median_s"] / 20
+        fit_fn, im[1], batch, jnp.float32(5.0), 1.0, repeats=7, inner=50)["median_s"] / 20
     return out
 
 
@@ -382,7 +374,7 @@ def main():
         "shapes", "JAX ms", "JAX in jit ms", "JAX evals/s", "NumPy ms", "NumPy evals/s",
         "JAX / NumPy", "compile s", "4-gather bound ms"]))
     print(f"random-gather limit: {gps / 1e9:.2f} G float32 gathers/s "
-          f"(a bilinear sample is 4 of them; here it is 1 packed 16-byte gather)")
+          f"(a bilinear sample is 4 of them; here it is 2 row-pair gathers of 8 bytes)")
     print(f"NumPy reference vs JAX on 512 shapes: max |difference| {agree:.1e}")
     nv = here["naive_10000"]
     print(f"straightforward jit(vmap) at 10,000 shapes, as installed: {ms(nv['median_s'])} ms "
@@ -409,8 +401,7 @@ def main():
           f"{1e3 * asm_t['asm_20_iterations_checked']['median_s']:.3f} ms")
     print(f"  the same search without the fitness history (history=False, only the last "
           f"instance scored): {1e3 * asm_t['search_20_iterations_no_history']['median_s']:.3f} "
-          f"ms; sampling the packed quads instead of planes: "
-          f"{1e3 * asm_t['search_20_iterations_quads']['median_s']:.3f} ms")
+          f"ms")
     print(f"  {asm_t['kernels_per_iteration']} fused kernels per iteration of the compiled "
           f"loop; per-iteration cost of its pieces (each in a 20-step compiled loop):")
     for name, t in asm_t["parts_per_iteration_s"].items():

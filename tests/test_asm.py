@@ -232,9 +232,7 @@ def test_compiled_search_equals_a_loop_of_asm_iterations(blobs, scene, levels, w
     _, pdm = blobs
     img, pose, _ = scene
     prepared = fit.prepare_image(img, levels=levels)
-    assert len(prepared.planes) == levels
-    for planes, grey in zip(prepared.planes, prepared.grey):
-        np.testing.assert_array_equal(planes, grey.quads.T)
+    assert len(prepared.grey) == len(prepared.edges) == levels
     opts = fit.ASMOptions(n_iter=12, weighting=weighting, tol=0.1)
     start = _offset(pose, 4.0, -3.0, 4.0)
     r = fit.asm(pdm, prepared, start, **dataclasses.asdict(opts))
@@ -270,18 +268,6 @@ def test_search_without_history_scores_only_each_levels_last_iteration(blobs, sc
         np.testing.assert_allclose(lean.history[level, n - 1], full.history[level, n - 1],
                                    atol=1e-6)
         assert np.all(np.isnan(np.delete(np.asarray(lean.history)[level], n - 1)))
-
-
-def test_search_samples_planes_and_quads_alike(blobs, scene):
-    # An ASMImage without planes (as the trackers build it) searches with the quads.
-    _, pdm = blobs
-    img, pose, _ = scene
-    prepared = fit.prepare_image(img)
-    bare = fit.ASMImage(prepared.grey, prepared.edges)
-    start = _offset(pose, 3.0, 2.0, 2.0)
-    a, b = fit.asm(pdm, prepared, start), fit.asm(pdm, bare, start)
-    np.testing.assert_allclose(a.shape, b.shape, atol=1e-4)
-    np.testing.assert_allclose(a.history, b.history, atol=1e-5)
 
 
 def test_asm_with_hpdm_keeps_its_constraint(blobs, scene):

@@ -122,20 +122,45 @@ def test_bilinear_matches_numpy_reference():
     np.testing.assert_allclose(im.bilinear(img, grid), img, atol=1e-6)  # exact at pixels
 
 
-def test_planar_sampling_matches_numpy_reference():
-    # The ASM search's layout: the same quads as four planes, four scalar gathers a sample.
-    from jaxshape.image._profiles import quad_planes, sample_planes
+def test_packed_layout_is_the_edge_padded_image_sampled_in_its_frame():
+    # PackedImage.pixels is the image padded by replicating its border, row-major; the
+    # padded-frame sampler reads it without clamping anywhere within margin - 1 px of the
+    # image (the right and bottom extremes read the last padded column and row), and with
+    # clamping anywhere at all.
+    from jaxshape.image._profiles import sample_padded
 
     rng = np.random.default_rng(2)
     img = rng.random((7, 9)).astype(np.float32)
-    xy = rng.uniform(-3, 12, (3, 70, 2)).astype(np.float32)
-    want = numpy_bilinear(img.astype(np.float64), xy[..., 0].astype(np.float64),
-                          xy[..., 1].astype(np.float64))
-    packed = im.pack_image(img, margin=3)
-    planes = quad_planes(packed)
-    assert planes.shape == (4, packed.rows * packed.cols)
-    got = jax.jit(sample_planes)(packed, planes, xy[..., 0], xy[..., 1])
-    np.testing.assert_allclose(got, want, atol=1e-5)
+    margin = 3
+    packed = im.pack_image(img, margin=margin)
+    np.testing.assert_array_equal(packed.pixels, np.pad(img, margin, mode="edge").reshape(-1))
+    assert (packed.rows, packed.cols) == (7 + 2 * margin, 9 + 2 * margin)
+    lo = -margin + 1.0
+    inside = np.concatenate([
+        rng.uniform([lo, lo], [9 + margin - 2, 7 + margin - 2], (300, 2)),
+        [[lo, lo], [9 + margin - 2, 7 + margin - 2], [lo, 7 + margin - 2], [4.5, lo]],
+    ]).astype(np.float32)
+    anywhere = rng.uniform(-40, 50, (300, 2)).astype(np.float32)
+    for xy, clamp in ((inside, False), (anywhere, True)):
+        want = numpy_bilinear(img.astype(np.float64), xy[:, 0].astype(np.float64),
+                              xy[:, 1].astype(np.float64))
+        got = jax.jit(sample_padded, static_argnames="clamp")(
+            packed, xy[:, 0] + margin, xy[:, 1] + margin, clamp=clamp)
+        np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_bilinear_on_an_image_too_large_for_float_indices():
+    # Past 2^23 padded pixels a float32 can no longer hold every flat index exactly, so the
+    # sampler switches to integer arithmetic: the bottom rows are where that matters.
+    rng = np.random.default_rng(5)
+    img = rng.random((2900, 2900)).astype(np.float32)
+    packed = im.pack_image(img, margin=1)
+    assert packed.rows * packed.cols >= 2**23
+    xy = np.stack([rng.uniform(-2, 2902, 400), rng.uniform(2880, 2902, 400)], -1)
+    xy = xy.astype(np.float32)
+    want = numpy_bilinear(img.astype(np.float64), xy[:, 0].astype(np.float64),
+                          xy[:, 1].astype(np.float64))
+    np.testing.assert_allclose(im.bilinear(packed, xy), want, atol=1e-5)
 
 
 def test_sample_profiles_matches_numpy_and_vmaps():
@@ -163,7 +188,7 @@ def test_search_profiles_clamp_like_the_reference_far_off_the_image(margin):
     # clamp when the margin allows it (margin 30 here: the margin the reach needs is 22);
     # with too small a margin (3) they clamp every sample. Either way the values must be
     # those of clamping every sample to the image, for landmarks far beyond every side.
-    from jaxshape.image._profiles import margin_for, profiles_along, quad_planes
+    from jaxshape.image._profiles import margin_for, profiles_along
 
     rng = np.random.default_rng(3)
     img = rng.random((30, 40)).astype(np.float32)
@@ -180,8 +205,6 @@ def test_search_profiles_clamp_like_the_reference_far_off_the_image(margin):
     pts, nrm = jnp.asarray(pts), jnp.asarray(nrm)
     sample = jax.jit(profiles_along, static_argnums=(3, 4))
     np.testing.assert_allclose(sample(packed, pts, nrm, n_samples, spacing), want, atol=1e-5)
-    np.testing.assert_allclose(sample(packed, pts, nrm, n_samples, spacing, quad_planes(packed)),
-                               want, atol=1e-5)
     # A traced spacing cannot size the reach, so every sample is clamped: same values.
     traced = jax.jit(lambda s: profiles_along(packed, pts, nrm, n_samples, s))(spacing)
     np.testing.assert_allclose(traced, want, atol=1e-5)
@@ -240,9 +263,14 @@ def test_strongest_edges_vmaps_over_shapes(scene):
     step = jax.jit(jax.vmap(lambda s: im.strongest_edges(packed, s, polarity=-1)))
     out = step(many)
     assert out.movement.shape == (3, 100, 2) and out.weight.shape == (3, 100)
-    one = im.strongest_edges(img, many[1], polarity=-1)
+    one = im.strongest_edges(packed, many[1], polarity=-1)
     np.testing.assert_allclose(out.movement[1], one.movement, atol=1e-5)
     np.testing.assert_allclose(out.weight[1], one.weight, atol=1e-5)
+    # The plain image is packed with another margin, so the samples' padded-frame coordinates
+    # (~250 px) round differently: the same edges to within an ulp there (3e-5 px).
+    plain = im.strongest_edges(img, many[1], polarity=-1)
+    np.testing.assert_allclose(plain.movement, one.movement, atol=6e-5)
+    np.testing.assert_allclose(plain.weight, one.weight, atol=1e-5)
 
 
 # ---- fitness ----------------------------------------------------------------------------

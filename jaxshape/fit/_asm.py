@@ -79,7 +79,6 @@ from ..image._profiles import (
     half_length,
     margin_for,
     profiles_along,
-    quad_planes,
 )
 from ..image._pyramid import pyramid_levels
 from ..models import AbstractShapeModel
@@ -146,14 +145,10 @@ class ASMOptions:
 class ASMImage(eqx.Module):
     """An image prepared for ASM search: at every pyramid level (finest first), the smoothed
     grey levels (for the profiles) and the edge-strength image (for the fitness), packed
-    for one-gather bilinear sampling (`jaxshape.image.PackedImage`); and, optionally, each
-    level's grey quads again as four planes (`image._profiles.quad_planes`), which a
-    single-shape search samples about 25% faster (`benchmarks/perf_fitness.py`;
-    `prepare_image` includes them)."""
+    for bilinear sampling (`jaxshape.image.PackedImage`)."""
 
     grey: tuple[PackedImage, ...]
     edges: tuple[PackedImage, ...]
-    planes: tuple[Float[Array, "4 _M"], ...] = ()  # M differs by level: unchecked
 
     @property
     def levels(self) -> int:
@@ -168,20 +163,18 @@ def _smooth(image, sigma: float):
 
 
 def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int, *,
-                   grey: bool = True, planes: bool = False) -> ASMImage:
-    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin`, `grey`,
-    `planes` static), for use inside compiled code such as a tracker's `lax.scan` over
-    frames. `grey=False` leaves the grey levels out (`ASMImage.grey == ()`) for callers that
-    only score the fitness, which reads the edge strengths alone; `planes=True` adds the
-    grey quads as planes (`ASMImage.planes`), for `asm_search`."""
+                   grey: bool = True) -> ASMImage:
+    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin`, `grey`
+    static), for use inside compiled code such as a tracker's `lax.scan` over frames.
+    `grey=False` leaves the grey levels out (`ASMImage.grey == ()`) for callers that only
+    score the fitness, which reads the edge strengths alone."""
     greys, edges = [], []
     for level in pyramid_levels(image, levels):
         smooth = _smooth(level, sigma)
         if grey:
             greys.append(_pack(smooth, margin))
         edges.append(_pack(_edge_image(smooth, full_strength, sigma=0.0), margin))
-    stacked = tuple(quad_planes(g) for g in greys) if planes else ()
-    return ASMImage(tuple(greys), tuple(edges), stacked)
+    return ASMImage(tuple(greys), tuple(edges))
 
 
 def prepare_image(
@@ -211,7 +204,7 @@ def prepare_image(
 
 @functools.partial(jax.jit, static_argnums=(1, 2, 4))
 def _prepare_jit(image, levels, sigma, full_strength, margin):
-    return prepare_levels(image, levels, sigma, full_strength, margin, planes=True)
+    return prepare_levels(image, levels, sigma, full_strength, margin)
 
 
 class ASMResult(eqx.Module):
@@ -364,13 +357,12 @@ def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions,
     recorded and the fitness history scored for all of them at once after the loop (NaN
     instances, for iterations not run, score NaN); without it, only the last instance is."""
     grey = image.grey[level]
-    planes = image.planes[level] if image.planes else None
     spacing, min_strength = jnp.float32(opts.spacing), jnp.float32(opts.min_strength)
 
     def observe(X):
         normals = contour_normals(X, opts.closed, opts.parts)
         # (K, N), as edges_from_profiles reads them
-        return normals, profiles_along(grey, X, normals, opts.n_samples, opts.spacing, planes)
+        return normals, profiles_along(grey, X, normals, opts.n_samples, opts.spacing)
 
     def body(state):
         pose, b, x, X, normals, profile, it, _, shapes = state
@@ -530,7 +522,7 @@ def track_frames(model, frames, pose, b, opts: ASMOptions, levels: int, sigma: f
 
     def step(carry, frame):
         pose, b = carry
-        prepared = prepare_levels(frame, levels, sigma, full_strength, margin, planes=True)
+        prepared = prepare_levels(frame, levels, sigma, full_strength, margin)
         r = asm_search(model, prepared, pose, b, opts)
         return (r.pose, r.b), (r.pose, r.b, r.shape, r.fitness, r.n_iter, r.converged)
 

@@ -190,14 +190,14 @@ def _continuation(edges, opts):
         blurred = jnp.fft.irfft2(spectrum, s=padded.shape).astype(jnp.float32)
         height, width = edges.shape
         images = jnp.concatenate([blurred[:, pad:pad + height, pad:pad + width], images])
-    return jax.vmap(lambda s: as_packed(s, margin).quads)(images)
+    return jax.vmap(lambda s: as_packed(s, margin).pixels)(images)
 
 
 def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts):
     solver = _solver(opts)
 
-    def fitness_round(y, quads):
-        packed = PackedImage(quads, edges.height, edges.width, edges.margin)
+    def fitness_round(y, pixels):
+        packed = PackedImage(pixels, edges.height, edges.width, edges.margin)
         scale = _scales(model, y, prior)
 
         def objective(u, _):  # σ² E: curvature ~1 per px², so BFGS's first step is sensible
@@ -224,14 +224,14 @@ def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts
                                  throw=False)
         return y + sol.value / scale, sol, (normals, targets, w)
 
-    def round_(carry, quads):
+    def round_(carry, pixels):
         y, steps, _, _ = carry
         if opts.energy == "fitness":
-            y_new, sol = fitness_round(y, quads)
+            y_new, sol = fitness_round(y, pixels)
             y_new = _constrain(model, y_new)
             energy = _fitness_energy(y_new, model, edges, sigma, temperature, prior, opts)
         else:
-            y_new, sol, problem = ls_round(y, quads)
+            y_new, sol, problem = ls_round(y, pixels)
             y_new = _constrain(model, y_new)
             res = _ls_residuals(y_new, model, *problem, sigma, prior)
             energy = 0.5 * jnp.sum(res * res)

@@ -1,8 +1,8 @@
 """Layer 1: image evidence for shape fitting and tracking (Heap 1998, §2.2.3, §2.2.4, §6.3.1).
 
 - Synthetic images of a shape with ground truth, and Gaussian pyramids (OpenCV, NumPy).
-- Bilinear sampling and grey-level profiles along contour normals (`PackedImage`: one
-  16-byte gather per sample).
+- Bilinear sampling and grey-level profiles along contour normals (`PackedImage`: the image
+  padded and flattened, two 8-byte row-pair gathers per sample).
 - The strongest edge along each normal: the ASM's suggested movements and weights.
 - The contour fitness function shared by the ASM, CONDENSATION and the hybrid tracker, and a
   smooth variant for gradient-based refinement.

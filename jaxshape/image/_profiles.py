@@ -1,13 +1,20 @@
 """Bilinear image sampling and grey-level profiles along contour normals (Heap 1998, §2.2.3).
 
-One sampler serves profiles, edge evidence and the fitness function (a single-shape ASM search
-reads the same quads laid out as planes, `sample_planes`). It reads the image in a
-*packed* layout: every pixel stores its 2x2 neighbourhood `(I[y, x], I[y, x+1], I[y+1, x],
-I[y+1, x+1])` as one row of a `(rows * cols, 4)` array, so a bilinear sample is one gather of
-16 contiguous bytes instead of four scattered ones, and the image is padded by replicating
-its border so samples near (or beyond) the edge need no neighbour clamping. Sampling is
-"clamped at the border": a point outside the image takes the value of the nearest border
-point, exactly as if its coordinates had been clamped to `[0, W-1] x [0, H-1]`.
+One sampler serves profiles, edge evidence, the fitness function and the ASM search. It reads
+the image *packed*: padded by replicating its border (`margin` pixels each side) and
+flattened, so a bilinear sample reads two 8-byte row pairs, `(I[y, x], I[y, x+1])` and
+`(I[y+1, x], I[y+1, x+1])`, as two windowed gathers from one plane, and samples near (or
+beyond) the edge need no neighbour clamping. Sampling is "clamped at the border": a point
+outside the image takes the value of the nearest border point, exactly as if its coordinates
+had been clamped to `[0, W-1] x [0, H-1]`.
+
+Why row pairs. On XLA CPU (jax 0.10) each gather's index arithmetic, and the clamp XLA puts
+on every index, stays scalar even where the rest of the loop is vectorised, so the number of
+gathers a sample counts: two windowed gathers need half the index work of four scalar ones
+(from four planes, or one plane at four offsets), and the plane is a quarter of the memory
+of a 2x2-neighbourhood layout (for a 320x240 image 0.4 MB, inside a core's L2 cache of the
+VM we measured on; the neighbourhoods' 1.7 MB are not). `benchmarks/perf_fitness.py` times
+the fitness and the search; the README gives the layouts measured.
 
 A plain `(H, W)` image is packed on the fly; callers that sample one image many times (an
 ASM search, a CONDENSATION frame) pack it once with `pack_image` and pass the `PackedImage`.
@@ -38,15 +45,14 @@ class PackedImage(eqx.Module):
     """An image laid out for fast bilinear sampling (see the module docstring).
 
     **Fields:**
-    - `quads`: `(rows * cols, 4)` float32, the 2x2 neighbourhood of every pixel of the image
-      padded by `margin` replicated pixels on each side (`rows = height + 2 margin`, `cols =
-      width + 2 margin`).
+    - `pixels`: `(rows * cols,)` float32, the image padded by `margin` replicated pixels on
+      each side (`rows = height + 2 margin`, `cols = width + 2 margin`), row-major.
     - `height`, `width`: the size of the image itself (static).
     - `margin`: the padding (static). Sampling needs no per-sample clamping for points within
       `margin - 1` pixels of the image; the fitness function relies on that.
     """
 
-    quads: Float[Array, "M 4"]
+    pixels: Float[Array, " M"]
     height: int = eqx.field(static=True)
     width: int = eqx.field(static=True)
     margin: int = eqx.field(static=True)
@@ -81,15 +87,12 @@ def check_image(image, name: str = "image"):
 def _pack(image: Float[Array, "H W"], margin: int) -> PackedImage:
     height, width = image.shape
     padded = jnp.pad(image.astype(jnp.float32), margin, mode="edge")
-    right = jnp.concatenate([padded[:, 1:], padded[:, -1:]], axis=1)
-    below = jnp.concatenate([padded[1:], padded[-1:]], axis=0)
-    below_right = jnp.concatenate([right[1:], right[-1:]], axis=0)
-    quads = jnp.stack([padded, right, below, below_right], axis=-1).reshape(-1, 4)
-    return PackedImage(quads, height, width, margin)
+    return PackedImage(padded.reshape(-1), height, width, margin)
 
 
 def pack_image(image: ArrayIn, *, margin: int = 24) -> PackedImage:
-    """Lay an image out for fast bilinear sampling: one 16-byte gather per sample.
+    """Lay an image out for fast bilinear sampling: padded, flattened, two row-pair gathers
+    a sample.
 
     **Arguments:**
     - `image`: `(H, W)` grey image (float, indexed `[row = y, col = x]`).
@@ -113,79 +116,64 @@ def as_packed(image, margin: int = 1) -> PackedImage:
     return _pack(image, margin)
 
 
-def _gather_quads(quads: Array, index: Array) -> Array:
+def to_padded(packed: PackedImage, x: Array, y: Array) -> tuple[Array, Array]:
+    """Image coordinates `(x, y)` in the padded frame of `packed.pixels` (`+ margin`).
+    Shifting each landmark once, before its profile's samples are spread along the normal,
+    saves two additions a sample (`within_reach`)."""
+    return x + packed.margin, y + packed.margin
+
+
+def _row_pair(pixels: Array, index: Array) -> Array:
+    """`pixels[index + (0, 1)]`, shape `index.shape + (2,)`: one windowed gather."""
     dims = lax.GatherDimensionNumbers(
-        offset_dims=(index.ndim,), collapsed_slice_dims=(0,), start_index_map=(0,)
+        offset_dims=(index.ndim,), collapsed_slice_dims=(), start_index_map=(0,)
     )
     # Indices are in range by construction; XLA still clamps them, so nothing can read
     # outside the array even on a NaN coordinate.
     return lax.gather(
-        quads, index[..., None], dims, slice_sizes=(1, 4),
+        pixels, index[..., None], dims, slice_sizes=(2,),
         mode=lax.GatherScatterMode.PROMISE_IN_BOUNDS,
     )
 
 
-def _quad_index(packed: PackedImage, x: Array, y: Array, clamp: bool):
-    """The flat index of the quad holding each point `(x, y)` and the point's fractional
-    offsets `(fx, fy)` within it (see `sample_packed`)."""
+def sample_padded(packed: PackedImage, px: Array, py: Array, *, clamp: bool = True) -> Array:
+    """Bilinear samples at padded-frame coordinates `(px, py)` (`to_padded`; any equal
+    shapes). With `clamp=True` each point is first clamped to the image (`[margin, margin +
+    width - 1]`, likewise in y); with `clamp=False` the caller guarantees `1 <= px <= cols -
+    2` and `1 <= py <= rows - 2` (within `margin - 1` px of the image), where the border
+    replication gives the clamped value exactly."""
     m = packed.margin
     if clamp:
-        x = jnp.clip(x, 0.0, packed.width - 1.0)
-        y = jnp.clip(y, 0.0, packed.height - 1.0)
-    x = x + m
-    y = y + m
-    x0 = jnp.floor(x)
-    y0 = jnp.floor(y)
+        px = jnp.clip(px, m, m + packed.width - 1.0)
+        py = jnp.clip(py, m, m + packed.height - 1.0)
+    x0 = jnp.floor(px)
+    y0 = jnp.floor(py)
     if packed.rows * packed.cols < 2**23:
+        # Adding 2^23 leaves the integral index in the mantissa bits (see `_MAGIC`). Unsigned,
+        # so the clamp XLA applies to every gather index needs no lower bound (~5% of the
+        # fitness of 10,000 shapes).
         flat = lax.stop_gradient(y0 * packed.cols + x0 + _MAGIC)
-        index = lax.bitcast_convert_type(flat, jnp.int32) - _MAGIC_BITS
+        index = lax.bitcast_convert_type(flat, jnp.uint32) - jnp.uint32(_MAGIC_BITS)
     else:  # too large for the bit trick (and for exact float indices): integer arithmetic
         index = lax.stop_gradient(y0).astype(jnp.int32) * packed.cols + lax.stop_gradient(
             x0
         ).astype(jnp.int32)
-    return index, x - x0, y - y0
-
-
-def _lerp_quad(q0, q1, q2, q3, fx, fy):
-    top = q0 + fx * (q1 - q0)
-    bottom = q2 + fx * (q3 - q2)
-    return top + fy * (bottom - top)
+    top = _row_pair(packed.pixels, index)
+    bottom = _row_pair(packed.pixels, index + packed.cols)
+    fx = px - x0
+    upper = top[..., 0] + fx * (top[..., 1] - top[..., 0])
+    lower = bottom[..., 0] + fx * (bottom[..., 1] - bottom[..., 0])
+    return upper + (py - y0) * (lower - upper)
 
 
 def sample_packed(packed: PackedImage, x: Array, y: Array, *, clamp: bool = True) -> Array:
-    """Bilinear samples of a packed image at pixel coordinates `(x, y)` (any equal shapes).
+    """Bilinear samples of a packed image at image coordinates `(x, y)` (any equal shapes).
 
     With `clamp=False` the caller guarantees `-margin + 1 <= x <= width + margin - 2` (and
     the same for `y`): the border replication then gives the clamped value exactly.
     """
-    index, fx, fy = _quad_index(packed, x, y, clamp)
-    q = _gather_quads(packed.quads, index)
-    return _lerp_quad(q[..., 0], q[..., 1], q[..., 2], q[..., 3], fx, fy)
-
-
-def quad_planes(packed: PackedImage) -> Float[Array, "4 M"]:
-    """The packed image's quads as four planes, `quad_planes(p)[c] == p.quads[:, c]`, for
-    `sample_planes`."""
-    return packed.quads.T
-
-
-def sample_planes(packed: PackedImage, planes: Array, x: Array, y: Array, *,
-                  clamp: bool = True) -> Array:
-    """`sample_packed` reading the quads from `planes = quad_planes(packed)`: four scalar
-    gathers per sample instead of one 16-byte gather, the same values. On XLA CPU it made a
-    single-shape ASM search (2,100 samples an iteration) about 25% faster
-    (`benchmarks/perf_fitness.py` times both); for large batches the 16-byte gather is
-    faster, so the fitness and the trackers keep it."""
-    index, fx, fy = _quad_index(packed, x, y, clamp)
-    dims = lax.GatherDimensionNumbers(
-        offset_dims=(), collapsed_slice_dims=(0,), start_index_map=(0,)
-    )
-
-    def plane(c):
-        return lax.gather(planes[c], index[..., None], dims, slice_sizes=(1,),
-                          mode=lax.GatherScatterMode.PROMISE_IN_BOUNDS)
-
-    return _lerp_quad(plane(0), plane(1), plane(2), plane(3), fx, fy)
+    px, py = to_padded(packed, x, y)
+    return sample_padded(packed, px, py, clamp=clamp)
 
 
 def check_xy(xy, name: str, *, rank: int | None = None):
@@ -255,35 +243,33 @@ def margin_for(n_samples: int, spacing: float) -> int:
 def within_reach(packed: PackedImage, x: Array, y: Array, n_samples: int,
                  spacing: float | Array):
     """Landmark coordinates `(x, y)` prepared for sampling profiles of `n_samples` samples at
-    `spacing` px without per-sample clamping, and whether the samples must still be clamped.
+    `spacing` px with `sample_padded`: returned in the padded frame (`to_padded`), with
+    whether the samples must still be clamped.
 
     When the image's margin is at least `margin_for(n_samples, spacing)`, a landmark off the
     image is moved to within the profile's reach `L` of it along the offending axis: every
     sample of its profile then lies within the replicated margin, and reads exactly the value
     it would read clamped to the image (the samples all lie beyond the same border, whose
     value the margin repeats). That saves four min/max operations on each sample, a measurable
-    share of a single-shape ASM iteration. Otherwise `(x, y)` are returned unchanged with
-    `clamp=True`, for `sample_packed` / `sample_planes` to clamp each sample (as also for a
-    traced `spacing`). Profiles must run along unit (or zero) normals."""
+    share of a single-shape ASM iteration. Otherwise `(x, y)` are only shifted, with
+    `clamp=True`, for `sample_padded` to clamp each sample (as also for a traced `spacing`).
+    Profiles must run along unit (or zero) normals."""
     if is_tracer(spacing) or packed.margin < margin_for(n_samples, spacing):
-        return x, y, True
+        return (*to_padded(packed, x, y), True)
     reach = half_length(n_samples, spacing)
     x = jnp.clip(x, -reach, packed.width - 1.0 + reach)
     y = jnp.clip(y, -reach, packed.height - 1.0 + reach)
-    return x, y, False
+    return (*to_padded(packed, x, y), False)
 
 
 def profiles_along(packed: PackedImage, points: Array, normals: Array, n_samples: int,
-                   spacing: float | Array, planes: Array | None = None) -> Float[Array, "K N"]:
+                   spacing: float | Array) -> Float[Array, "K N"]:
     """The `(K, N)` grey-level profiles of `points` `(N, 2)` along unit `normals`, sample `k`
-    at `X_i + d_k n_i` (`profile_offsets`), clamped at the border (`within_reach`): read from
-    the packed quads, or from `planes = quad_planes(packed)` when given (`sample_planes`).
-    Pure; the searches' one way of sampling profiles."""
+    at `X_i + d_k n_i` (`profile_offsets`), clamped at the border (`within_reach`). Pure; the
+    searches' one way of sampling profiles."""
     x, y, clamp = within_reach(packed, points[:, 0], points[:, 1], n_samples, spacing)
     at = profile_points(jnp.stack([x, y], axis=-1), normals, profile_offsets(n_samples, spacing))
-    if planes is None:
-        return sample_packed(packed, at[..., 0], at[..., 1], clamp=clamp)
-    return sample_planes(packed, planes, at[..., 0], at[..., 1], clamp=clamp)
+    return sample_padded(packed, at[..., 0], at[..., 1], clamp=clamp)
 
 
 @jax.jit

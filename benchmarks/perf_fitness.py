@@ -374,7 +374,7 @@ def main():
         "shapes", "JAX ms", "JAX in jit ms", "JAX evals/s", "NumPy ms", "NumPy evals/s",
         "JAX / NumPy", "compile s", "4-gather bound ms"]))
     print(f"random-gather limit: {gps / 1e9:.2f} G float32 gathers/s "
-          f"(a bilinear sample is 4 of them; here it is 2 row-pair gathers of 8 bytes)")
+          f"(a bilinear sample is 4 of them; here it is one windowed gather)")
     print(f"NumPy reference vs JAX on 512 shapes: max |difference| {agree:.1e}")
     nv = here["naive_10000"]
     print(f"straightforward jit(vmap) at 10,000 shapes, as installed: {ms(nv['median_s'])} ms "

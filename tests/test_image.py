@@ -163,6 +163,38 @@ def test_bilinear_on_an_image_too_large_for_float_indices():
     np.testing.assert_allclose(im.bilinear(packed, xy), want, atol=1e-5)
 
 
+def test_bilinear_gradient_with_respect_to_the_image_is_the_bilinear_weights():
+    # Sampling is linear in the image: d(sum_k w_k I(x_k)) / dI is each sample's four
+    # bilinear weights scattered onto its (clamped) pixels. The sampler's tangents take
+    # their own route (row pairs), so check them against that accumulation.
+    from jaxshape.image._profiles import _pack, sample_packed
+
+    rng = np.random.default_rng(6)
+    img = jnp.asarray(rng.random((7, 9)).astype(np.float32))
+    xy = rng.uniform(-3, 12, (60, 2)).astype(np.float32)
+    w = rng.random(60).astype(np.float32)
+    want = np.zeros((7, 9))
+    for (x, y), wk in zip(xy.astype(np.float64), w):
+        x, y = np.clip(x, 0, 8), np.clip(y, 0, 6)
+        x0, y0 = int(np.floor(x)), int(np.floor(y))
+        fx, fy = x - x0, y - y0
+        x1, y1 = min(x0 + 1, 8), min(y0 + 1, 6)
+        want[y0, x0] += wk * (1 - fx) * (1 - fy)
+        want[y0, x1] += wk * fx * (1 - fy)
+        want[y1, x0] += wk * (1 - fx) * fy
+        want[y1, x1] += wk * fx * fy
+
+    x, y = jnp.asarray(xy[:, 0]), jnp.asarray(xy[:, 1])
+
+    def total(image):
+        return jnp.sum(w * sample_packed(_pack(image, 3), x, y))
+
+    np.testing.assert_allclose(jax.jit(jax.grad(total))(img), want, atol=1e-5)
+    tangent = jnp.asarray(rng.normal(size=(7, 9)).astype(np.float32))
+    _, jvp = jax.jvp(total, (img,), (tangent,))
+    np.testing.assert_allclose(jvp, np.sum(want * np.asarray(tangent)), rtol=1e-5)
+
+
 def test_sample_profiles_matches_numpy_and_vmaps():
     rng = np.random.default_rng(2)
     img = rng.random((30, 40)).astype(np.float32)

@@ -2,7 +2,7 @@
 
 - Synthetic images of a shape with ground truth, and Gaussian pyramids (OpenCV, NumPy).
 - Bilinear sampling and grey-level profiles along contour normals (`PackedImage`: the image
-  padded and flattened, two 8-byte row-pair gathers per sample).
+  padded and flattened, one windowed gather per sample).
 - The strongest edge along each normal: the ASM's suggested movements and weights.
 - The contour fitness function shared by the ASM, CONDENSATION and the hybrid tracker, and a
   smooth variant for gradient-based refinement.

@@ -1,20 +1,22 @@
 """Bilinear image sampling and grey-level profiles along contour normals (Heap 1998, §2.2.3).
 
-One sampler serves profiles, edge evidence, the fitness function and the ASM search. It reads
-the image *packed*: padded by replicating its border (`margin` pixels each side) and
-flattened, so a bilinear sample reads two 8-byte row pairs, `(I[y, x], I[y, x+1])` and
-`(I[y+1, x], I[y+1, x+1])`, as two windowed gathers from one plane, and samples near (or
-beyond) the edge need no neighbour clamping. Sampling is "clamped at the border": a point
-outside the image takes the value of the nearest border point, exactly as if its coordinates
-had been clamped to `[0, W-1] x [0, H-1]`.
+One sampler serves profiles, edge evidence, the fitness function and the ASM search. It
+reads the image *packed*: padded by replicating its border (`margin` pixels each side) and
+flattened, so a bilinear sample's four texels, `(I[y, x], I[y, x+1])` and `(I[y+1, x],
+I[y+1, x+1])`, lie in one window of `cols + 2` consecutive pixels, read by one gather (of
+which XLA loads only the four), and samples near (or beyond) the edge need no neighbour
+clamping. Sampling is "clamped at the border": a point outside the image takes the value of
+the nearest border point, exactly as if its coordinates had been clamped to `[0, W-1] x [0,
+H-1]`.
 
-Why row pairs. On XLA CPU (jax 0.10) each gather's index arithmetic, and the clamp XLA puts
-on every index, stays scalar even where the rest of the loop is vectorised, so the number of
-gathers a sample counts: two windowed gathers need half the index work of four scalar ones
-(from four planes, or one plane at four offsets), and the plane is a quarter of the memory
-of a 2x2-neighbourhood layout (for a 320x240 image 0.4 MB, inside a core's L2 cache of the
-VM we measured on; the neighbourhoods' 1.7 MB are not). `benchmarks/perf_fitness.py` times
-the fitness and the search; the README gives the layouts measured.
+Why one plane and one window. On XLA CPU (jax 0.10) each gather's index arithmetic, and the
+clamp XLA puts on every index, stays scalar even where the rest of the loop is vectorised,
+so the number of gathers a sample counts: one window needs a quarter of the index work of
+four scalar gathers (from four planes, or one plane at four offsets) and half that of two
+row pairs, and the plane is a quarter of the memory of a 2x2-neighbourhood layout (for a
+320x240 image 0.4 MB, inside a core's L2 cache of the VM we measured on; the neighbourhoods'
+1.7 MB are not). `benchmarks/perf_fitness.py` times the fitness and the search; the README
+gives the layouts measured.
 
 A plain `(H, W)` image is packed on the fly; callers that sample one image many times (an
 ASM search, a CONDENSATION frame) pack it once with `pack_image` and pass the `PackedImage`.
@@ -91,7 +93,7 @@ def _pack(image: Float[Array, "H W"], margin: int) -> PackedImage:
 
 
 def pack_image(image: ArrayIn, *, margin: int = 24) -> PackedImage:
-    """Lay an image out for fast bilinear sampling: padded, flattened, two row-pair gathers
+    """Lay an image out for fast bilinear sampling: padded, flattened, one windowed gather
     a sample.
 
     **Arguments:**
@@ -123,17 +125,39 @@ def to_padded(packed: PackedImage, x: Array, y: Array) -> tuple[Array, Array]:
     return x + packed.margin, y + packed.margin
 
 
-def _row_pair(pixels: Array, index: Array) -> Array:
-    """`pixels[index + (0, 1)]`, shape `index.shape + (2,)`: one windowed gather."""
+def _window(pixels: Array, index: Array, size: int) -> Array:
+    """`pixels[index + (0, ..., size - 1)]`, shape `index.shape + (size,)`: one gather."""
     dims = lax.GatherDimensionNumbers(
         offset_dims=(index.ndim,), collapsed_slice_dims=(), start_index_map=(0,)
     )
     # Indices are in range by construction; XLA still clamps them, so nothing can read
     # outside the array even on a NaN coordinate.
     return lax.gather(
-        pixels, index[..., None], dims, slice_sizes=(2,),
+        pixels, index[..., None], dims, slice_sizes=(size,),
         mode=lax.GatherScatterMode.PROMISE_IN_BOUNDS,
     )
+
+
+def _two_pairs(pixels, index, cols):
+    return jnp.concatenate([_window(pixels, index, 2), _window(pixels, index + cols, 2)], -1)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2,))
+def _texels(pixels: Array, index: Array, cols: int) -> Array:
+    """The 2x2 texels `(I[y, x], I[y, x+1], I[y+1, x], I[y+1, x+1])` at flat `index`, shape
+    `index.shape + (4,)`, from one gather of the `cols + 2` pixels they span: XLA fuses it
+    with the four reads and clamps the one index once (two row-pair gathers clamp two; ~4%
+    of the fitness of 10,000 shapes). Linear in `pixels`, whose tangents go through the
+    two row pairs: transposed (a gradient with respect to the image), the window would
+    scatter `cols + 2` values a sample."""
+    w = _window(pixels, index, cols + 2)
+    return jnp.stack([w[..., 0], w[..., 1], w[..., cols], w[..., cols + 1]], -1)
+
+
+@_texels.defjvp
+def _texels_jvp(cols, primals, tangents):
+    pixels, index = primals
+    return _texels(pixels, index, cols), _two_pairs(tangents[0], index, cols)
 
 
 def sample_padded(packed: PackedImage, px: Array, py: Array, *, clamp: bool = True) -> Array:
@@ -158,11 +182,10 @@ def sample_padded(packed: PackedImage, px: Array, py: Array, *, clamp: bool = Tr
         index = lax.stop_gradient(y0).astype(jnp.int32) * packed.cols + lax.stop_gradient(
             x0
         ).astype(jnp.int32)
-    top = _row_pair(packed.pixels, index)
-    bottom = _row_pair(packed.pixels, index + packed.cols)
+    t = _texels(packed.pixels, index, packed.cols)
     fx = px - x0
-    upper = top[..., 0] + fx * (top[..., 1] - top[..., 0])
-    lower = bottom[..., 0] + fx * (bottom[..., 1] - bottom[..., 0])
+    upper = t[..., 0] + fx * (t[..., 1] - t[..., 0])
+    lower = t[..., 2] + fx * (t[..., 3] - t[..., 2])
     return upper + (py - y0) * (lower - upper)
 
 

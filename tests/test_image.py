@@ -299,7 +299,7 @@ def test_strongest_edges_vmaps_over_shapes(scene):
     np.testing.assert_allclose(out.movement[1], one.movement, atol=1e-5)
     np.testing.assert_allclose(out.weight[1], one.weight, atol=1e-5)
     # The plain image is packed with another margin, so the samples' padded-frame coordinates
-    # (~250 px) round differently: the same edges to within an ulp there (3e-5 px).
+    # (~240 px) round differently: the same edges to within a few ulps there (1.5e-5 px each).
     plain = im.strongest_edges(img, many[1], polarity=-1)
     np.testing.assert_allclose(plain.movement, one.movement, atol=6e-5)
     np.testing.assert_allclose(plain.weight, one.weight, atol=1e-5)

@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
+from ._rounding import machine_eps
+
 _TINY = 1e-30
 
 
@@ -133,26 +135,60 @@ class Patches(eqx.Module):
 
         mu, _ = jax.lax.scan(step, jnp.zeros(self.k, b.dtype), None, length=n_iter)
         shrink = jnp.where(valid, lam / jnp.where(valid, lam + mu[:, None], 1.0), 0.0)
-        return self.from_coordinates(y * shrink)
+        y = y * shrink
+        # Newton approaches the root from below, so after a fixed number of steps a point may
+        # sit a hair outside; scaling it onto the radius keeps every result in its region
+        # (and changes a converged one by rounding only)
+        m2 = jnp.sum(jnp.where(valid, y * y / jnp.where(valid, lam, 1.0), 0.0), axis=1)
+        pull = jnp.where(m2 > radius**2, radius * jax.lax.rsqrt(jnp.maximum(m2, _TINY)), 1.0)
+        return self.from_coordinates(y * pull[:, None])
+
+    def rounding_slack(self, b: Float[Array, " t"]) -> Float[Array, " k"]:
+        """`δ_i`: a bound, with a margin of about four, on the error of every computed
+        coordinate `y_ij` and of the off-subspace residual of a point `b` that lies in
+        patch `i`'s subspace.
+
+        A point made as `c = P_i y + b̄_i` and measured again carries the rounding of that
+        sum, of `c - b̄_i` and of two products over `t` and `s` terms, each at most a few
+        units of `eps (|c| + |b̄_i|)` in any order or fusion of the additions a compiler
+        chooses; and, where the axes are orthonormal only to a coarser precision than the
+        arithmetic (a float32 model used in float64), `|P_iᵀP_i - I|` times as much again.
+        The inside test below allows this much, so it accepts every point the projections
+        produce, on every machine."""
+        eps = machine_eps(b, self.origin)
+        t, s = self.axes.shape[1], self.axes.shape[2]
+        gram = jnp.einsum("kts,ktr->ksr", self.axes, self.axes)
+        pair = self.mask[:, :, None] & self.mask[:, None, :]
+        defect = jnp.max(jnp.where(pair, jnp.abs(gram - jnp.eye(s, dtype=gram.dtype)), 0.0),
+                         axis=(1, 2))
+        size = jnp.sqrt(jnp.sum(b * b)) + jnp.sqrt(jnp.sum(self.origin * self.origin, axis=1))
+        return 4.0 * ((t + s + 2) * eps + s * defect) * size
 
     def inside(self, b: Float[Array, " t"], radius: float, shape: str = "box") -> Bool[Array, " k"]:
-        """Whether `b` lies in each patch's region: in its subspace (to rounding) and within
-        the hypercuboid `|y_j| <= M√λ_ij` (`shape="box"`) or the hyperellipsoid
-        `Σ y_j²/λ_ij <= M²` (`shape="ellipsoid"`)."""
+        """Whether `b` lies in each patch's region: in its subspace and within the hypercuboid
+        `|y_j| <= M√λ_ij` (`shape="box"`) or the hyperellipsoid `Σ y_j²/λ_ij <= M²`
+        (`shape="ellipsoid"`), each to the rounding slack `δ_i` (`rounding_slack`).
+
+        The tolerance is what makes the constraints idempotent by construction: a point that
+        `constrain_nearest` or `constrain_exact` has put on a patch's boundary is, measured
+        again with any rounding, inside by this test, so constraining it again leaves it
+        where it is. The off-subspace residual `(b - b̄_i) - P_i y_i` is formed directly:
+        its norm as `|b - b̄_i|² - |y_i|²` would carry rounding of order
+        `eps (|b| + |b̄_i|)²`, far above any tolerance on a point's distance from the
+        subspace."""
         y = self.coordinates(b)
-        scale2 = jnp.maximum(jnp.sum(self.variances, axis=1), _TINY)
-        tol = 1e-3 * jnp.sqrt(scale2)
-        # the axes are orthonormal: the squared distance off the subspace is |b - b̄|² - |y|²;
-        # that difference loses float32 digits in proportion to |b - b̄|², hence the tolerance
-        d2 = self.sq_distances(b)
-        off2 = d2 - jnp.sum(y * y, axis=1)
-        in_plane = off2 <= 1e-6 * (scale2 + d2)
+        slack = self.rounding_slack(b)
+        resid = (b[None, :] - self.origin) - jnp.einsum("kts,ks->kt", self.axes, y)
+        in_plane = jnp.sum(resid * resid, axis=1) <= slack**2
         lam = jnp.where(self.mask, self.variances, 1.0)
+        # each coordinate moved towards zero by the slack: a boundary point measured again
+        # is inside however its coordinates rounded
+        y_in = jnp.where(self.mask, jnp.maximum(jnp.abs(y) - slack[:, None], 0.0), 0.0)
         if shape == "box":
-            within = jnp.all(jnp.abs(y) <= radius * jnp.sqrt(lam) + tol[:, None], axis=1)
+            within = jnp.all(y_in <= radius * jnp.sqrt(lam), axis=1)
         else:
-            within = jnp.sum(jnp.where(self.mask, y * y / lam, 0.0), axis=1) <= radius**2 * (
-                1.0 + 1e-4)
+            rel = 4.0 * (self.axes.shape[2] + 4) * machine_eps(b, self.origin)
+            within = jnp.sum(y_in * y_in / lam, axis=1) <= radius**2 * (1.0 + rel)
         return within & in_plane
 
     def constrain_nearest(self, b, radius: float):
@@ -189,6 +225,8 @@ class Patches(eqx.Module):
     def constrain_exact_union(self, b, radius: float, n_iter: int = 12):
         """The exact nearest point of the union of all patches' hyperellipsoids (the whole
         valid shape region, not just the nearest patch's): every patch's exact projection,
-        the closest kept. `k` times the work of `constrain_exact`."""
+        the closest kept; a point already inside some patch's hyperellipsoid is left where it
+        is. `k` times the work of `constrain_exact`."""
         cand = self.ellipsoid_limit(b, radius, n_iter)
-        return cand[jnp.argmin(jnp.sum((cand - b[None, :]) ** 2, axis=1))]
+        c = cand[jnp.argmin(jnp.sum((cand - b[None, :]) ** 2, axis=1))]
+        return jnp.where(jnp.any(self.inside(b, radius, "ellipsoid")), b, c)

@@ -17,6 +17,7 @@ from .._validation import (
 from ..geometry import procrustes
 from ._base import AbstractShapeModel
 from ._pca import n_modes_for_variance, pca
+from ._rounding import machine_eps
 
 LIMITS = ("box", "mahalanobis")
 
@@ -165,12 +166,19 @@ class PDM(AbstractShapeModel):
 
     def constrain(self, b: Float[Array, " t"]) -> Float[Array, " t"]:
         """Clip each `b_j` to `±n_sd √λ_j` (box), or scale `b` onto the Mahalanobis radius
-        `n_sd` when it lies outside."""
+        `n_sd` when it lies outside.
+
+        Both are idempotent by construction: a clipped `b` is inside the box exactly, and a
+        scaled one is measured again at `n_sd` to within the rounding of `t` squares and a
+        sum, which the inside test accepts (`n_sd² (1 + 4 (t + 4) eps)`), so it is not
+        scaled twice."""
         if self.limit == "box":
             lim = self.n_sd * self.sd
             return jnp.clip(b, -lim, lim)
         m2 = jnp.sum(b * b / jnp.where(self.variances > 0, self.variances, 1.0))
-        factor = jnp.where(m2 > self.n_sd**2, self.n_sd / jnp.sqrt(jnp.maximum(m2, 1e-30)), 1.0)
+        rel = 4.0 * (self.n_params + 4) * machine_eps(b, self.variances)
+        outside = m2 > self.n_sd**2 * (1.0 + rel)
+        factor = jnp.where(outside, self.n_sd / jnp.sqrt(jnp.maximum(m2, 1e-30)), 1.0)
         return b * factor
 
     def residual_to_params(self, x, dx):

@@ -205,9 +205,10 @@ def test_asm_search_vmaps_over_starts_and_equals_single_calls(blobs, scene):
 
 def _search_step_by_step(model, prepared, pose, b, opts):
     """The search of the module docstring, written plainly: one public `asm_iteration` call
-    per iteration, the stopping rule and the fitness of each instance in Python."""
+    per iteration, the stopping rule and the fitness of each instance in Python. Also returns
+    how near any iteration's movement came to the stopping threshold (px)."""
     sigma = (opts.n_samples - 1) / 2 * opts.spacing / 2
-    history, counts, done = [], [], False
+    history, counts, done, margin = [], [], False, np.inf
     for level in reversed(range(prepared.levels)):
         f = 0.5**level
         pose = Similarity2D(pose.translation * f, pose.scale * f, pose.angle)
@@ -218,11 +219,12 @@ def _search_step_by_step(model, prepared, pose, b, opts):
                                            n_samples=opts.n_samples, spacing=opts.spacing,
                                            sigma=sigma)))
             moved = float(moved)
+            margin = min(margin, abs(moved - opts.tol * f))
         history.append(row + [np.nan] * (opts.n_iter - len(row)))
         counts.append(len(row))
         done = moved <= opts.tol * f
         pose = Similarity2D(pose.translation / f, pose.scale / f, pose.angle)
-    return pose, b, X, np.array(history), counts, done
+    return pose, b, X, np.array(history), counts, done, margin
 
 
 @pytest.mark.parametrize("levels, weighting", [(1, "none"), (2, "directional")])
@@ -236,8 +238,12 @@ def test_compiled_search_equals_a_loop_of_asm_iterations(blobs, scene, levels, w
     opts = fit.ASMOptions(n_iter=12, weighting=weighting, tol=0.1)
     start = _offset(pose, 4.0, -3.0, 4.0)
     r = fit.asm(pdm, prepared, start, **dataclasses.asdict(opts))
-    p, b, X, history, counts, done = _search_step_by_step(pdm, prepared, start,
-                                                          jnp.zeros(pdm.n_params), opts)
+    p, b, X, history, counts, done, margin = _search_step_by_step(
+        pdm, prepared, start, jnp.zeros(pdm.n_params), opts)
+    # The two loops are separately compiled programs, so the movement each iteration is
+    # compared with `tol` rounds differently in each (by ~1e-7 px, a mean of 40 steps); the
+    # iteration counts can be compared exactly because no iteration comes near the threshold.
+    assert margin > 1e-4
     assert [int(c) for c in r.n_iter] == counts and bool(r.converged) == done
     assert min(counts) >= 2  # several iterations ran, and a level stopped early
     assert any(c < opts.n_iter for c in counts)
@@ -250,13 +256,17 @@ def test_compiled_search_equals_a_loop_of_asm_iterations(blobs, scene, levels, w
 
 def test_search_without_history_scores_only_each_levels_last_iteration(blobs, scene):
     # `history=False` must leave the search itself alone and score just the instance each
-    # level ends on, which is what `fitness` reports.
+    # level ends on, which is what `fitness` reports. The two are separately compiled
+    # programs: their iteration counts agree exactly because, from this start, no iteration's
+    # movement comes within rounding of the stopping threshold (the step-by-step search of
+    # the test above checks that margin for the same start, levels, weighting and tolerance).
     _, pdm = blobs
     img, pose, _ = scene
     prepared = fit.prepare_image(img, levels=2)
     start = _offset(pose, 4.0, -3.0, 4.0)
-    full = fit.asm(pdm, prepared, start, n_iter=12, tol=0.1)
-    lean = fit.asm(pdm, prepared, start, n_iter=12, tol=0.1, history=False)
+    full = fit.asm(pdm, prepared, start, n_iter=12, tol=0.1, weighting="directional")
+    lean = fit.asm(pdm, prepared, start, n_iter=12, tol=0.1, weighting="directional",
+                   history=False)
     counts = [int(c) for c in full.n_iter]
     assert [int(c) for c in lean.n_iter] == counts and min(counts) >= 2
     assert bool(lean.converged) == bool(full.converged)

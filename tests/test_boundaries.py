@@ -162,7 +162,7 @@ def test_inside_agrees_with_a_float64_reference_away_from_the_boundary(
 def test_pdm_limits_are_idempotent_on_and_near_their_boundary(limit, dtype, direction,
                                                               factor):
     pdm = PDMS[limit]
-    sd = np.asarray(pdm.sd, np.float64)
+    sd = np.sqrt(np.asarray(pdm.variances, np.float64))  # as the float64 model computes it
     z = direction[: pdm.n_params]
     if np.max(np.abs(z)) < 1e-3:
         z = np.ones(pdm.n_params)
@@ -181,21 +181,18 @@ def test_every_projected_point_is_inside_the_patch_it_was_put_in():
     `Patches.inside`) the patch it was moved into, so a second call keeps it. These are the
     points that broke idempotence before: the off-subspace distance written as
     `|b|² - 2 b·b̄ + |b̄|² - |y|²` carries rounding of order `eps (|b| + |b̄|)²`, above a
-    tolerance scaled by the patch's own size, and it rejects some of them even for 2D
+    tolerance scaled by the patch's own size, and it rejected some of them even for 2D
     patches of a 2D space, where every point is in the subspace."""
     p = RING.patches
-    pts = jnp.asarray(np.random.default_rng(0).uniform(-1.6, 1.6, (4000, 2)), jnp.float32)
-    once = jax.vmap(lambda b: RING.constrain(b, "nearest"))(pts)
+    pts = np.random.default_rng(0).uniform(-1.6, 1.6, (4000, 2)).astype(np.float32)
+    once = jax.vmap(lambda b: RING.constrain(b, "nearest"))(jnp.asarray(pts))
     moved = np.asarray(jnp.any(once != pts, axis=1))
-    assert moved.sum() > 1000
-    into = np.asarray(jax.vmap(p.nearest)(pts))[moved]
-    inside = np.asarray(jax.vmap(lambda b: p.inside(b, RADIUS, "box"))(once[moved]))
+    # the patch each was moved into: the nearest origin, taken in float64 where the nearest
+    # two are not within rounding of a tie
+    d2 = np.sum((pts[:, None, :].astype(np.float64) - np.asarray(p.origin, np.float64)) ** 2, -1)
+    two = np.sort(d2, axis=1)[:, :2]
+    clear = moved & (two[:, 1] - two[:, 0] > 1e-4 * two[:, 1])
+    assert clear.sum() > 1000
+    into = np.argmin(d2[clear], axis=1)
+    inside = np.asarray(jax.vmap(lambda b: p.inside(b, RADIUS, "box"))(once[clear]))
     assert inside[np.arange(len(into)), into].all()
-
-    def naive_in_plane(b):
-        y = p.coordinates(b)
-        d2 = p.sq_distances(b)
-        return d2 - jnp.sum(y * y, axis=1) <= 1e-6 * (jnp.sum(p.variances, axis=1) + d2)
-
-    naive = np.asarray(jax.vmap(naive_in_plane)(once[moved]))[np.arange(len(into)), into]
-    assert not naive[np.asarray(p.dims)[into] == 2].all()

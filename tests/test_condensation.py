@@ -35,6 +35,17 @@ def _reference(name, key, log_weights, n):
     return np.minimum(np.searchsorted(c, pointers, side="right"), len(lw) - 1)
 
 
+def _pointer_margin(name, key, log_weights, n):
+    """float64: the smallest distance of the resampler's pointers to a boundary of the
+    normalised cumulative weights (fractions of the total)."""
+    lw = np.asarray(log_weights, np.float64)
+    c = np.cumsum(np.exp(lw - lw.max()))
+    c /= c[-1]
+    u = _uniforms(name, key, n)
+    pointers = u if name == "multinomial" else (np.arange(n) + u) / n
+    return float(np.min(np.abs(pointers[:, None] - c[None, :-1])))
+
+
 # ---- resampling ---------------------------------------------------------------------------
 
 
@@ -62,6 +73,10 @@ def test_resampled_frequencies_match_the_weights():
         if name == "stratified":
             assert np.all(np.abs(counts - n * w) < 2)
         if name != "systematic":
+            # a pointer decides by comparison with float32 cumulative weights: exact equality
+            # with the float64 reference needs every pointer clear of every boundary by more
+            # than their rounding (~1e-7 of the total at P = 1000)
+            assert _pointer_margin(name, keys[0], lw, n) > 1e-7
             assert np.array_equal(draws[0], _reference(name, keys[0], lw, n))
         if name == "multinomial":
             pooled = counts.sum(0)
@@ -326,15 +341,36 @@ def test_mean_is_eq_2_14_of_the_kept_population(scene, runs):
     assert kept.states.shape == (T, P, 6) and kept.log_weights.shape == (T, P)
 
 
+def _resampling_margin(key, log_weights, n):
+    """Over the frames of a run with key `key`, how close the systematic resampler's pointers
+    come to a boundary of the cumulative weights, in pointer units (`1/n` apart): how much
+    rounding of the log weights the run can take before it draws other particles.
+    `log_weights` `(T, P)` are the weights each frame is resampled from."""
+    _, k_frames = jax.random.split(key)
+    return n * min(_pointer_margin("systematic", jax.random.split(k, 3)[0], lw, n)
+                   for k, lw in zip(jax.random.split(k_frames, len(log_weights)), log_weights))
+
+
 def test_determinism_keep_populations_and_one_compilation(runs):
     """Same key, same result; another key (and frames) differs; keep_populations changes no
     estimate; a second run of the same shapes does not compile again."""
     plain, again, other, kept = runs["plain"], runs["again"], runs["other"], runs["kept"]
-    for name in ("modal_state", "mean_state", "modal_fitness", "mean_fitness", "ess",
-                 "modal_shape", "mean_shape", "modal_patch", "final_log_weights"):
+    fields = ("modal_state", "mean_state", "modal_fitness", "mean_fitness", "ess",
+              "modal_shape", "mean_shape", "modal_patch", "final_log_weights")
+    for name in fields:  # the same compiled program twice: bit for bit
         np.testing.assert_array_equal(getattr(plain, name), getattr(again, name))
-        np.testing.assert_array_equal(getattr(plain, name), getattr(kept, name))
-    np.testing.assert_array_equal(plain.particles.s, kept.particles.s)
+    # keep_populations adds outputs to the scan, so it is another compiled program, which XLA
+    # may fuse and so round differently. Its particles are the same only while no resampling
+    # pointer lies within that rounding of a boundary of the cumulative weights: check that
+    # first (each frame's weights come from the previous frame; frame 0's are uniform).
+    resampled_from = np.concatenate([np.zeros((1, P)), np.asarray(kept.log_weights)[:-1]])
+    assert _resampling_margin(jax.random.key(5), resampled_from, P) > 1e-4
+    # the estimates then agree to float32 rounding: the fitness sums ~700 samples of values
+    # <= 1 (~2e-6), log w = f / 0.05, states are ~100 px
+    for name in fields:
+        np.testing.assert_allclose(getattr(plain, name), getattr(kept, name), rtol=1e-5,
+                                   atol=1e-4, err_msg=name)
+    np.testing.assert_allclose(plain.particles.s, kept.particles.s, rtol=1e-6, atol=1e-4)
     np.testing.assert_array_equal(kept.states[-1], kept.particles.s)
     assert not np.array_equal(np.asarray(plain.mean_state), np.asarray(other.mean_state))
     traces, after = runs["traces"]
@@ -381,12 +417,23 @@ def test_refiner_hook(scene):
     init = _init(base, key, centre=(80.0, 60.0))
     ref = base.run(key, frames, init, keep_populations=True)
     identity = _tracker(pdm, refiner=Toward(target, jnp.float32(0.0)))
-    same = identity.run(key, frames, init, keep_populations=True)
-    # The same particles; the scores to rounding (with a refiner the run is another compiled
-    # program, whose float reductions XLA may order differently).
-    np.testing.assert_array_equal(same.states, ref.states)
-    for name in ("log_weights", "mean_state", "modal_fitness", "mean_fitness"):
-        np.testing.assert_allclose(getattr(same, name), getattr(ref, name), rtol=1e-6, atol=1e-5)
+    # Each frame stepped by both trackers from the same population with uniform weights: the
+    # resampling's cumulative sums are then exact integers, so both draw the same particles
+    # whatever the rounding, and `s + 0 (target - s)` is `s` exactly. With a refiner the step
+    # is another compiled program, whose float reductions XLA may order differently (the
+    # log weights differ by up to 1e-5 with FMA at the suite's settings); two whole runs
+    # would compare resampling decisions taken on those differently rounded weights.
+    _, k_frames = jax.random.split(key)
+    uniform = jnp.zeros(P, jnp.float32)
+    for t, k in enumerate(jax.random.split(k_frames, T)):
+        s = init.s if t == 0 else jnp.asarray(ref.states[t - 1])
+        pop = track.Particles(s, s, jnp.full(P, -1, jnp.int32))
+        plain_pop, plain_lw, _ = base.step(k, pop, uniform, frames[t])
+        same_pop, same_lw, _ = identity.step(k, pop, uniform, frames[t])
+        np.testing.assert_array_equal(same_pop.s, plain_pop.s)
+        # log w = f / 0.05: a reordered float32 sum of ~700 samples of f <= 1 errs by ~2e-6
+        # in f, ~3e-5 in log w
+        np.testing.assert_allclose(same_lw, plain_lw, rtol=1e-6, atol=1e-4)
     onto = eqx.tree_at(lambda t: t.refiner.alpha, identity, jnp.float32(1.0))
     moved = onto.run(key, frames, init, keep_populations=True)
     np.testing.assert_allclose(moved.states, np.broadcast_to(target, moved.states.shape),

@@ -19,6 +19,14 @@ from jaxshape import track
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
+# The comparisons below are between separately compiled programs (a vmap or lax.map over
+# sequences, a sweep, particles sharded over devices, another process), which may round the
+# fitness differently; they allow that rounding. They also need every resampling and modal
+# choice to come out the same in both, which holds while no resampling pointer lies within
+# that rounding of a boundary of the cumulative weights (with 32 particles over 5 frames the
+# nearest is far from one). A difference of whole pixels in a state would be such a flipped
+# choice, not a tracking error.
+
 
 @pytest.fixture(scope="module")
 def scene():

@@ -9,6 +9,8 @@ pure: `jax.vmap` it over a batch.
 
 from __future__ import annotations
 
+import math
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -144,17 +146,18 @@ class Patches(eqx.Module):
         return self.from_coordinates(y * pull[:, None])
 
     def rounding_slack(self, b: Float[Array, " t"]) -> Float[Array, " k"]:
-        """`δ_i`: a bound, with a margin of about four, on the error of every computed
-        coordinate `y_ij` and of the off-subspace residual of a point `b` that lies in
-        patch `i`'s subspace.
+        """`δ_i`: a bound on the error of every computed coordinate `y_ij` and of the norm of
+        the computed off-subspace residual (`off_subspace`) of a point `b` that lies in patch
+        `i`'s subspace: `4 ((t + s + 2) √t eps + s |P_iᵀP_i - I|) (|b| + |b̄_i|)`.
 
         A point made as `c = P_i y + b̄_i` and measured again carries the rounding of that
-        sum, of `c - b̄_i` and of two products over `t` and `s` terms, each at most a few
-        units of `eps (|c| + |b̄_i|)` in any order or fusion of the additions a compiler
-        chooses; and, where the axes are orthonormal only to a coarser precision than the
-        arithmetic (a float32 model used in float64), `|P_iᵀP_i - I|` times as much again.
-        The inside test below allows this much, so it accepts every point the projections
-        produce, on every machine."""
+        sum and of products over at most `t` terms, each within `t eps` of the magnitudes it
+        adds (`√t` times that for the norm of a vector of them), whatever the order or fusion
+        of the additions a compiler chooses; the four is a margin. The second term covers axes
+        orthonormal only to a coarser precision than the arithmetic (a float32 model used in
+        float64). The inside test allows this much, so it accepts every point the projections
+        produce, on every machine; in float32 it is about 2e-5 of `|b| + |b̄_i|` for ten
+        modes."""
         eps = machine_eps(b, self.origin)
         t, s = self.axes.shape[1], self.axes.shape[2]
         gram = jnp.einsum("kts,ktr->ksr", self.axes, self.axes)
@@ -162,7 +165,20 @@ class Patches(eqx.Module):
         defect = jnp.max(jnp.where(pair, jnp.abs(gram - jnp.eye(s, dtype=gram.dtype)), 0.0),
                          axis=(1, 2))
         size = jnp.sqrt(jnp.sum(b * b)) + jnp.sqrt(jnp.sum(self.origin * self.origin, axis=1))
-        return 4.0 * ((t + s + 2) * eps + s * defect) * size
+        return 4.0 * ((t + s + 2) * math.sqrt(t) * eps + s * defect) * size
+
+    def off_subspace(self, b: Float[Array, " t"]) -> Float[Array, "k t"]:
+        """`(I - P_i P_iᵀ)(b - b̄_i)` for every patch: `b`'s residual off each patch's
+        subspace, formed directly, not as `|b - b̄_i|² - |y_i|²`, whose float32 rounding,
+        of order `eps (|b| + |b̄_i|)²`, is far above any tolerance on a point's distance
+        from a subspace. Written as one product with the `k` projectors side by side
+        (`t x kt`, the same for every point, so under `vmap` a single matrix product: a
+        batched `P_i y_i` per patch ran at a third of the speed on CPU)."""
+        k, t, _ = self.axes.shape
+        proj = jnp.eye(t, dtype=self.axes.dtype) - jnp.einsum("kts,krs->ktr", self.axes,
+                                                               self.axes)
+        flat = jnp.transpose(proj, (1, 0, 2)).reshape(t, k * t)  # each projector symmetric
+        return (b @ flat).reshape(k, t) - jnp.einsum("kt,ktr->kr", self.origin, proj)
 
     def inside(self, b: Float[Array, " t"], radius: float, shape: str = "box") -> Bool[Array, " k"]:
         """Whether `b` lies in each patch's region: in its subspace and within the hypercuboid
@@ -172,23 +188,20 @@ class Patches(eqx.Module):
         The tolerance is what makes the constraints idempotent by construction: a point that
         `constrain_nearest` or `constrain_exact` has put on a patch's boundary is, measured
         again with any rounding, inside by this test, so constraining it again leaves it
-        where it is. The off-subspace residual `(b - b̄_i) - P_i y_i` is formed directly:
-        its norm as `|b - b̄_i|² - |y_i|²` would carry rounding of order
-        `eps (|b| + |b̄_i|)²`, far above any tolerance on a point's distance from the
-        subspace."""
+        where it is. For the hyperellipsoid, coordinates each within `δ_i` of a point on it
+        have a Mahalanobis radius within `δ_i √(Σ_j 1/λ_ij)` of `M`."""
         y = self.coordinates(b)
         slack = self.rounding_slack(b)
-        resid = (b[None, :] - self.origin) - jnp.einsum("kts,ks->kt", self.axes, y)
+        resid = self.off_subspace(b)
         in_plane = jnp.sum(resid * resid, axis=1) <= slack**2
         lam = jnp.where(self.mask, self.variances, 1.0)
-        # each coordinate moved towards zero by the slack: a boundary point measured again
-        # is inside however its coordinates rounded
-        y_in = jnp.where(self.mask, jnp.maximum(jnp.abs(y) - slack[:, None], 0.0), 0.0)
         if shape == "box":
-            within = jnp.all(y_in <= radius * jnp.sqrt(lam), axis=1)
+            within = jnp.all(jnp.abs(y) <= radius * jnp.sqrt(lam) + slack[:, None], axis=1)
         else:
             rel = 4.0 * (self.axes.shape[2] + 4) * machine_eps(b, self.origin)
-            within = jnp.sum(y_in * y_in / lam, axis=1) <= radius**2 * (1.0 + rel)
+            spread = jnp.sqrt(jnp.sum(jnp.where(self.mask, 1.0 / lam, 0.0), axis=1))
+            m2 = jnp.sum(jnp.where(self.mask, y * y / lam, 0.0), axis=1)
+            within = m2 <= (radius * (1.0 + rel) + slack * spread) ** 2
         return within & in_plane
 
     def constrain_nearest(self, b, radius: float):

@@ -79,12 +79,15 @@ class HPDM(AbstractShapeModel):
     PDM's; `constrain` applies the stage-two constraint (§4.3.2):
 
     - `"nearest"`: the nearest patch (by origin) with the hypercuboid limiter, eqs 4.3-4.4;
-      idempotent;
     - `"gaussian"`: the Gaussian-influence combination of eqs 4.5-4.6, terms under 1/10 of
       the largest dropped; not idempotent (§4.3.2);
     - `"exact"`: the nearest patch, and the exact nearest point of its hyperellipsoid
       (secular equation), which the thesis thought too slow;
     - `"exact_union"`: the exact nearest point of the whole region (every patch's).
+
+    `"nearest"`, `"exact"` and `"exact_union"` leave a point already inside some patch's
+    region where it is, and are idempotent by construction: constraining a constrained
+    point returns it unchanged, whatever the machine's rounding (`Patches.inside`).
 
     **Fields:**
     - `mean`: `(N, d)`, the global mean shape.

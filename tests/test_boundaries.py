@@ -32,13 +32,15 @@ HPDM_METHODS = ("nearest", "exact", "exact_union")
 # point can also lie off a patch's subspace
 _RING = data.thick_circle(jax.random.key(0), n_train=600, n_test=10, radius=1.0,
                           thickness=0.3)
+_LAMP10 = data.lamp10(jax.random.key(3), n_examples=30).shapes
 RING = models.HPDM.fit(jax.random.key(1), jnp.asarray(_RING.train)[:, None, :], k=10,
                        align=False, variance=1.0)
-LAMP = models.HPDM.fit(jax.random.key(4), data.lamp10(jax.random.key(3), n_examples=30).shapes,
-                       k=4, variance=0.999)
+LAMP = models.HPDM.fit(jax.random.key(4), _LAMP10, k=4, variance=0.999)
 HPDMS = {"ring": RING, "lamp": LAMP}
-PDMS = {limit: models.PDM.fit(data.lamp10(jax.random.key(3), n_examples=30).shapes, 0.999,
-                              limit=limit) for limit in ("box", "mahalanobis")}
+# the PDM's two limits, and the hybrid PDM's (its constraint is its q-space PDM's)
+PDMS = {limit: models.PDM.fit(_LAMP10, 0.999, limit=limit) for limit in ("box", "mahalanobis")}
+PDMS["hybrid"] = models.HybridPDM.fit(_LAMP10, models.HybridMapping.create(10, data.LAMP10_MAPPING),
+                                      0.999, limit="mahalanobis")
 
 # how far from the boundary, as a factor on the radius: on it, a few ulps either side, and
 # clearly in or out
@@ -157,11 +159,13 @@ def test_inside_agrees_with_a_float64_reference_away_from_the_boundary(
 
 
 @EXAMPLES
-@given(st.sampled_from(("box", "mahalanobis")), st.sampled_from((np.float32, np.float64)),
+@given(st.sampled_from(sorted(PDMS)), st.sampled_from((np.float32, np.float64)),
        directions, st.sampled_from(FACTORS))
-def test_pdm_limits_are_idempotent_on_and_near_their_boundary(limit, dtype, direction,
+def test_pdm_limits_are_idempotent_on_and_near_their_boundary(name, dtype, direction,
                                                               factor):
-    pdm = PDMS[limit]
+    model = PDMS[name]
+    pdm = model.linear if name == "hybrid" else model
+    limit = pdm.limit
     sd = np.sqrt(np.asarray(pdm.variances, np.float64))  # as the float64 model computes it
     z = direction[: pdm.n_params]
     if np.max(np.abs(z)) < 1e-3:
@@ -169,7 +173,7 @@ def test_pdm_limits_are_idempotent_on_and_near_their_boundary(limit, dtype, dire
     y = z / (np.max(np.abs(z) / sd) if limit == "box" else np.sqrt(np.sum(z * z / sd**2)))
     b = pdm.n_sd * factor * y
     with jax.enable_x64(dtype == np.float64):
-        once, twice = _pdm_twice(as_dtype(pdm, dtype), jnp.asarray(b, dtype))
+        once, twice = _pdm_twice(as_dtype(model, dtype), jnp.asarray(b, dtype))
         np.testing.assert_array_equal(twice, once)
         # inside: untouched (on the box's face a rounded coordinate may be clipped by an ulp)
         if factor < 1.0 or (limit == "mahalanobis" and factor == 1.0):

@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ._names import ENTRIES, TRACKERS
+
 DESCRIPTION = ("Deformable shape models for object tracking, on JAX (after T. Heap, "
                "Learning Deformable Shape Models for Object Tracking, Leeds 1998).")
-ENTRIES = ("bottom", "top", "left", "right", "none")  # as jaxshape.commands.ENTRIES
-TRACKERS = ("asm", "fokker-planck", "markov", "hybrid")  # as jaxshape.pipeline.TRACKERS
 
 
 def _demo(args) -> int:

@@ -20,8 +20,6 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from .cli import ENTRIES as ENTRIES
-
 MODEL_TYPES = ("pdm", "hpdm")
 
 

@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import fit, models, track
+from ._names import TRACKERS
 from ._validation import check_positive_int
 
-TRACKERS = ("asm", "fokker-planck", "markov", "hybrid")
 # The §4.4.4 / §5.4 hand set-up: 100 equally spaced landmarks, an HPDM of 20 patches on the
 # global PCA keeping 95% of the variance, patch overlap 1.5.
 N_LANDMARKS = 100

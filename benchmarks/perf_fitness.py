@@ -14,7 +14,7 @@ scale s.d. 5%). Rows:
   (4M random indices), measured in the same run, and the time a 4-gather bilinear
   fitness would need at that rate.
 - A straightforward `jit(vmap(per-shape fitness))` (4 gathers, `max`/`mean` reductions) at
-  P = 10,000, to show the XLA-on-CPU trap of PERF_NOTES.
+  P = 10,000, to show the XLA-on-CPU trap: a float reduction that stops the gathers fusing.
 - The same measurements in a subprocess with
   `XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=-reduce` (must be set before JAX starts).
 
@@ -129,7 +129,8 @@ def workload(key, n_shapes: int):
 
 def naive_fitness(edges, shapes):
     """The straightforward formulation: jit(vmap) of a per-shape fitness, 4 gathers per
-    sample and `max` / `mean` reductions (what PERF_NOTES measured as the trap)."""
+    sample and `max` / `mean` reductions (the trap: the reduction does not fuse with the
+    gathers)."""
     height, width = edges.shape
     d = (jnp.arange(N_SAMPLES, dtype=jnp.float32) - (N_SAMPLES - 1) / 2)
     g = jnp.exp(-0.5 * (d / 5.0) ** 2)

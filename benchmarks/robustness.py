@@ -1,4 +1,4 @@
-"""Robustness (issue 11): bad inputs rejected with a clear error, faults survived, frames
+"""Robustness: bad inputs rejected with a clear error, faults survived, frames
 tracked without NaN.
 
 1. **Bad inputs.** Every case of `_bad_inputs.py` (one public entry point called with one

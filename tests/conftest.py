@@ -74,7 +74,8 @@ DATA = os.path.normpath(os.path.join(SHARED, "data"))
 def shared_data():
     """Path to ../shared/data; skips (with the reason) when the checkout has none beside it."""
     if not os.path.isdir(DATA):
-        pytest.skip(f"real data folder {DATA} is missing (it lives beside the project)")
+        pytest.skip(f"these tests read the real landmark data in {DATA}, which this checkout "
+                    "lacks (it sits beside the project, never downloaded at run time)")
     return DATA
 
 

@@ -94,7 +94,8 @@ def test_resampled_frequencies_match_the_weights():
 def test_resamplers_agree_with_float64_numpy_and_filterpy_at_a_million(monkeypatch):
     """10^6 log-normal weights: >= 99.9% of indices equal a float64 cumsum + searchsorted with the
     same uniforms (the rest off by one), and filterpy's systematic_resample given the same
-    offset; a float32 NumPy cumsum gets most of them wrong (the trap of PERF_NOTES). Stratified
+    offset; a float32 NumPy cumsum gets most of them wrong (its resolution near 1 is coarser
+    than the boundaries' spacing). Stratified
     shares systematic's counting (only its offsets differ), so the two searches are checked."""
     n = 1_000_000
     lw = (2.0 * np.random.default_rng(3).normal(size=n)).astype(np.float32)

@@ -1,4 +1,4 @@
-"""Fuzzing the file readers with hypothesis (issue 11, item 4): whatever bytes a `.pts`, `.asf`
+"""Fuzzing the file readers with hypothesis: whatever bytes a `.pts`, `.asf`
 or model file holds, reading it either gives a well-formed result or raises `ValueError`
 naming the file; nothing else escapes (no IndexError, UnicodeDecodeError, BadZipFile, ...).
 """

@@ -1,4 +1,4 @@
-"""Numerical robustness (issue 11, item 3): float32 agrees with float64; degenerate shapes,
+"""Numerical robustness: float32 agrees with float64; degenerate shapes,
 zero-variance modes and clusters of one give finite models or a clear error; NaN or infinite
 pixels are rejected at the boundary and, inside compiled code, never reach a tracker's state;
 trackers survive blank and saturated frames and find an object that left the image and came

@@ -1,4 +1,4 @@
-"""The hot functions compile once for a given problem size (issue 11, item 5): the fitness, the
+"""The hot functions compile once for a given problem size: the fitness, the
 ASM search and the tracker step (and a whole tracker run) reuse one compilation for new
 values, new images, new keys and even a newly fitted model of the same size.
 

@@ -1,5 +1,5 @@
 """Every public entry point rejects bad input with a `ValueError` that names the argument, what
-was expected and what came (issue 11, item 1), and a rejected write leaves no file behind.
+was expected and what came, and a rejected write leaves no file behind.
 
 The cases themselves live in `benchmarks/_bad_inputs.py`, which `benchmarks/robustness.py`
 also counts, so the README's table and this test see the same list.

@@ -22,17 +22,17 @@ a blank image. Taking the best edge per normal, rather than summing every edge a
 keeps background clutter from outscoring the object's own boundary.
 
 Speed. XLA on CPU (jax 0.10) hands floating-point reductions to a YNNPACK fusion that stops
-the gathers fusing with them, so a plain `max(axis=-1)` over the samples costs ~10x (see
-PERF_NOTES). Here the maximum runs on the samples' int32 bit patterns — for non-negative
-floats the same order, so the same result, and an integer reduction XLA fuses with the
-gathers; the reduction's initial value 0 is what gives `S^+`. Each bilinear sample reads its
-four texels from a `PackedImage` with one windowed gather, and the image is padded (by `2L +
-2`) so only each landmark — not each of its `K` samples — needs clamping to the image (and
-shifting into the padded frame): a landmark off the image is first moved to within `L` of it
-along the offending axis, which leaves every sample's clamped value unchanged. A landmark
-with a NaN or infinite coordinate gets a NaN score by OR-ing a NaN's bits into its maximum
-while still an integer, which costs nothing and keeps the check out of the (unfused) final
-mean. Measured by `benchmarks/perf_fitness.py`.
+the gathers fusing with them, so a plain `max(axis=-1)` over the samples costs about ten
+times as much (`benchmarks/perf_fitness.py`). Here the maximum runs on the samples' int32
+bit patterns — for non-negative floats the same order, so the same result, and an integer
+reduction XLA fuses with the gathers; the reduction's initial value 0 is what gives `S^+`.
+Each bilinear sample reads its four texels from a `PackedImage` with one windowed gather,
+and the image is padded (by `2L + 2`) so only each landmark — not each of its `K` samples —
+needs clamping to the image (and shifting into the padded frame): a landmark off the image
+is first moved to within `L` of it along the offending axis, which leaves every sample's
+clamped value unchanged. A landmark with a NaN or infinite coordinate gets a NaN score by
+OR-ing a NaN's bits into its maximum while still an integer, which costs nothing and keeps
+the check out of the (unfused) final mean. Measured by `benchmarks/perf_fitness.py`.
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ clamp XLA puts on every index, stays scalar even where the rest of the loop is v
 so the number of gathers a sample counts: one window needs a quarter of the index work of
 four scalar gathers (from four planes, or one plane at four offsets) and half that of two
 row pairs, and the plane is a quarter of the memory of a 2x2-neighbourhood layout (for a
-320x240 image 0.4 MB, inside a core's L2 cache of the VM we measured on; the neighbourhoods'
-1.7 MB are not). `benchmarks/perf_fitness.py` times the fitness and the search; the README
+320x240 image 0.4 MB, which fits a 512 KB L2 cache; the neighbourhoods' 1.7 MB do
+not). `benchmarks/perf_fitness.py` times the fitness and the search; the README
 gives the layouts measured.
 
 A plain `(H, W)` image is packed on the fly; callers that sample one image many times (an

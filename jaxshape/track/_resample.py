@@ -24,22 +24,22 @@ below the maximum) count as zero.
 Precision. A float32 cumulative sum is not exact enough for large populations: near `c = 1`
 float32 resolves `6e-8`, while 10^6 particles' boundaries are `1e-6` apart, so a plain
 float32 `cumsum` + `searchsorted` picks a different particle than float64 does for a large
-fraction of draws (PERF_NOTES; 96% in our test). Here the weights `exp(log w - max)` are
-scaled to sum to the comparison's total (1 for multinomial; `n` for the others, whose
-pointers are then `i + U_i`) and accumulated as double-float pairs `(hi, lo)` by a blocked
-scan: in blocks of 32, each weight is split into a part on a grid of `2^-22` of the total,
-whose partial sums float32 holds exactly (a triangular matmul computes them, in any order),
-and a remainder below `2^-23` of the total, summed in float32; block totals are scanned the
-same way, and the offsets added back in double-float (TwoSum). The prefix's error is about
-`1e-13` of the total (against `6e-8` for float32), and it is corrected to end at the total.
-It is then compared with the pointers in that precision: by integer counting for the sorted
-pointers (`⌊c_j⌋` and the fraction against `U`, then an exact cumulative sum of the
-histogram), by a lexicographic binary search from a guide table for the multinomial's. What
-remains is float32's rounding of each weight itself: against a float64 NumPy reference with the same
-uniforms, about 99.99% of the indices agree for 10^6 random weights (measured in
-`tests/test_condensation.py`). A zero weight that rounding lets a pointer fall into (a
-`1e-13`-wide gap) is replaced by the next positive one, so zero weights are never chosen.
-Populations and `n` up to `2^24`.
+fraction of draws (most of 10^6 in `tests/test_condensation.py`). Here the weights
+`exp(log w - max)` are scaled to sum to the comparison's total (1 for multinomial; `n` for the
+others, whose pointers are then `i + U_i`) and accumulated as double-float pairs `(hi, lo)`
+by a blocked scan: in blocks of 32, each weight is split into a part on a grid of `2^-22` of
+the total, whose partial sums float32 holds exactly (a triangular matmul computes them, in
+any order), and a remainder below `2^-23` of the total, summed in float32; block totals are
+scanned the same way, and the offsets added back in double-float (TwoSum). The prefix's
+error is about `1e-13` of the total (against `6e-8` for float32), and it is corrected to end
+at the total. It is then compared with the pointers in that precision: by integer counting
+for the sorted pointers (`⌊c_j⌋` and the fraction against `U`, then an exact cumulative sum
+of the histogram), by a lexicographic binary search from a guide table for the
+multinomial's. What remains is float32's rounding of each weight itself: against a float64
+NumPy reference with the same uniforms, about 99.99% of the indices agree for 10^6 random
+weights (measured in `tests/test_condensation.py`). A zero weight that rounding lets a
+pointer fall into (a `1e-13`-wide gap) is replaced by the next positive one, so zero weights
+are never chosen. Populations and `n` up to `2^24`.
 """
 
 from __future__ import annotations

@@ -25,24 +25,26 @@ def _uniforms(name, key, n):
     return np.asarray(jax.random.uniform(key, shape, jnp.float32), np.float64)
 
 
-def _reference(name, key, log_weights, n):
-    """float64 NumPy: cumsum + searchsorted with the resampler's own uniforms."""
+def _cumulative_and_pointers(name, key, log_weights, n):
+    """float64 NumPy: the normalised cumulative weights and the resampler's pointers, from its
+    own uniforms."""
     lw = np.asarray(log_weights, np.float64)
     c = np.cumsum(np.exp(lw - lw.max()))
     c /= c[-1]
     u = _uniforms(name, key, n)
-    pointers = u if name == "multinomial" else (np.arange(n) + u) / n
-    return np.minimum(np.searchsorted(c, pointers, side="right"), len(lw) - 1)
+    return c, (u if name == "multinomial" else (np.arange(n) + u) / n)
+
+
+def _reference(name, key, log_weights, n):
+    """float64 NumPy: cumsum + searchsorted with the resampler's own uniforms."""
+    c, pointers = _cumulative_and_pointers(name, key, log_weights, n)
+    return np.minimum(np.searchsorted(c, pointers, side="right"), len(c) - 1)
 
 
 def _pointer_margin(name, key, log_weights, n):
     """float64: the smallest distance of the resampler's pointers to a boundary of the
     normalised cumulative weights (fractions of the total)."""
-    lw = np.asarray(log_weights, np.float64)
-    c = np.cumsum(np.exp(lw - lw.max()))
-    c /= c[-1]
-    u = _uniforms(name, key, n)
-    pointers = u if name == "multinomial" else (np.arange(n) + u) / n
+    c, pointers = _cumulative_and_pointers(name, key, log_weights, n)
     return float(np.min(np.abs(pointers[:, None] - c[None, :-1])))
 
 

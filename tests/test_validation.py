@@ -2,7 +2,7 @@
 was expected and what came, and a rejected write leaves no file behind.
 
 The cases themselves live in `benchmarks/_bad_inputs.py`, which `benchmarks/robustness.py`
-also counts, so the README's table and this test see the same list.
+also counts, so the reliability table (docs/reliability.md) and this test see the same list.
 """
 
 import collections

@@ -15,8 +15,7 @@ so the number of gathers a sample counts: one window needs a quarter of the inde
 four scalar gathers (from four planes, or one plane at four offsets) and half that of two
 row pairs, and the plane is a quarter of the memory of a 2x2-neighbourhood layout (for a
 320x240 image 0.4 MB, which fits a 512 KB L2 cache; the neighbourhoods' 1.7 MB do
-not). `benchmarks/perf_fitness.py` times the fitness and the search; the README
-gives the layouts measured.
+not). `benchmarks/perf_fitness.py` times the fitness and the search (docs/performance.md).
 
 A plain `(H, W)` image is packed on the fly; callers that sample one image many times (an
 ASM search, a CONDENSATION frame) pack it once with `pack_image` and pass the `PackedImage`.

@@ -260,7 +260,32 @@ def measure_asm(key, n_modes: int = 16) -> dict:
                                                          repeats=9, inner=100)
     out["kernels_per_iteration"] = _kernels_per_iteration(pdm, prepared, start, b0)
     out["parts_per_iteration_s"] = _asm_parts(pdm, prepared, start)
+    out["population_edges_s"] = _population_edges(pdm, prepared, start)
     return out
+
+
+def _population_edges(pdm, prepared, start, n: int = 50) -> dict:
+    """The strongest edge along every normal of `n` instances in one `jit(vmap)` (the hybrid
+    tracker's ASM iteration over its particles), the profiles read by one windowed gather a
+    sample against two row-pair gathers (`image.sample_padded`'s `shared`), side by side."""
+    from jaxshape.geometry import contour_normals
+    from jaxshape.image._evidence import edges_from_profiles
+    from jaxshape.image._profiles import profiles_along
+
+    shifts = jnp.linspace(-4.0, 4.0, n)[:, None, None] * jnp.asarray([1.0, 0.5])
+    X = start.apply(pdm.mean)[None] + shifts
+
+    def edges(shared):
+        def one(x):
+            normals = contour_normals(x, True, None)
+            profile = profiles_along(prepared.grey[0], x, normals, N_SAMPLES, 1.0,
+                                     shared=shared)
+            return edges_from_profiles(profile, normals, jnp.float32(1.0), jnp.float32(0.0),
+                                       polarity=0).movement
+        return jax.jit(jax.vmap(one))
+
+    return {name: _common.time_call(edges(shared), X, repeats=7, inner=5)["median_s"]
+            for name, shared in (("window", False), ("row_pairs", True))}
 
 
 def _kernels_per_iteration(pdm, prepared, start, b0) -> int:
@@ -407,6 +432,10 @@ def main():
           f"loop; per-iteration cost of its pieces (each in a 20-step compiled loop):")
     for name, t in asm_t["parts_per_iteration_s"].items():
         print(f"    {name}: {1e6 * t:.1f} µs")
+    pe = asm_t["population_edges_s"]
+    print(f"  strongest edges of a population (50 instances in one jit(vmap)): windowed "
+          f"gather {ms(pe['window'])} ms, two row-pair gathers {ms(pe['row_pairs'])} ms "
+          f"({pe['window'] / pe['row_pairs']:.0f}x)")
     per_iter = (asm_t["search_20_iterations"]["median_s"]
                 - asm_t["one_iteration"]["median_s"]) / 19
     print(f"  one iteration in the search: {1e6 * per_iter:.0f} µs (the 20-iteration call "

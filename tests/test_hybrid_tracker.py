@@ -1,7 +1,9 @@
 """The hybrid stochastic + ASM tracker (§5.5): the fitness-proportional allocation of a fixed
-ASM budget against a NumPy largest-remainder reference, the masked refinement loop (a particle
-given no iterations is left exactly as it was; refined particles gain fitness), and the
-hybrid tracker following a rendered moving shape."""
+ASM budget against a NumPy largest-remainder reference, the refiner's schedule (every
+particle served exactly its share, in at most `max_per_particle` rounds of
+`⌈budget / max_per_particle⌉` lanes whatever the shares), the refinement itself (a particle
+given no iterations is left exactly as it was; refined particles gain fitness and equal that
+many plain ASM iterations), and the hybrid tracker following a rendered moving shape."""
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +12,7 @@ import pytest
 
 from jaxshape import eval, fit, image, models, track
 from jaxshape.geometry import Similarity2D
-from jaxshape.track._hybrid import allocate
+from jaxshape.track._hybrid import allocate, serve
 
 TH = jnp.linspace(0, 2 * jnp.pi, 40, endpoint=False)
 SIZE = (120, 160)
@@ -55,6 +57,40 @@ def test_allocation_caps_and_degenerate_fitness():
                                   [2, 2, 1, 1])
     nan = jnp.array([jnp.nan, 1.0, 1.0], jnp.float32)
     np.testing.assert_array_equal(np.asarray(allocate(nan, 4, 8)), [0, 2, 2])
+
+
+def _run_schedule(counts, lanes):
+    """The refiner's loop with its iteration replaced by a tally: how often each particle is
+    served, in how many rounds, using how many lane slots."""
+    owed = jnp.asarray(counts, jnp.int32)
+    served = np.zeros(len(counts), int)
+    rounds = 0
+    while bool(jnp.any(owed > 0)):
+        index, active = serve(owed, lanes)
+        index, active = np.asarray(index), np.asarray(active)
+        assert len(set(index.tolist())) == lanes  # distinct: the scatter cannot collide
+        served[index[active]] += 1
+        owed = owed.at[index].add(-jnp.asarray(active, jnp.int32))
+        rounds += 1
+    return served, rounds
+
+
+@pytest.mark.parametrize("shares", ["even", "peaked", "one", "random"])
+def test_refiner_schedule_costs_the_budget_not_the_largest_share(shares):
+    """Whatever the shares, each particle gets exactly its iterations and the loop runs at
+    most `cap` rounds of `⌈B / cap⌉` lanes: `W cap <= B + cap - 1` slots for `B` useful
+    iterations. The masked loop it replaces cost `P max_i n_i` (400 for one particle owed 8
+    of 50 particles' budget of 50, here at most 56)."""
+    budget, cap, n = 50, 8, 50
+    f = {"even": np.ones(n), "peaked": np.exp(-np.arange(n) / 2.0),
+         "one": np.eye(n)[3], "random": np.random.default_rng(0).uniform(0, 1, n) ** 4}[shares]
+    counts = np.asarray(allocate(jnp.asarray(f, jnp.float32), budget, cap))
+    lanes = track.ASMRefiner(budget, cap).lanes
+    assert lanes == 7
+    served, rounds = _run_schedule(counts, lanes)
+    np.testing.assert_array_equal(served, counts)
+    assert rounds == max(counts.max(), -(-counts.sum() // lanes))  # the optimal makespan
+    assert rounds <= cap and lanes * rounds <= budget + cap - 1
 
 
 @pytest.fixture(scope="module")

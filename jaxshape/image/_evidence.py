@@ -43,7 +43,8 @@ def _strongest_edges(packed, points, normals, n_samples: int, spacing, min_stren
                      polarity):
     """`strongest_edges` without the checks: pure, for compiled callers (`spacing` a Python
     number where it can be, so the profiles clamp each landmark, not each sample)."""
-    profile = profiles_along(packed, points, normals, n_samples, spacing)  # (K, N)
+    # (K, N), read at once by the peak search's reductions: two row-pair gathers a sample
+    profile = profiles_along(packed, points, normals, n_samples, spacing, shared=True)
     return edges_from_profiles(profile, normals, jnp.float32(spacing), min_strength,
                                polarity=polarity)
 

@@ -159,12 +159,21 @@ def _texels_jvp(cols, primals, tangents):
     return _texels(pixels, index, cols), _two_pairs(tangents[0], index, cols)
 
 
-def sample_padded(packed: PackedImage, px: Array, py: Array, *, clamp: bool = True) -> Array:
+def sample_padded(packed: PackedImage, px: Array, py: Array, *, clamp: bool = True,
+                  shared: bool = False) -> Array:
     """Bilinear samples at padded-frame coordinates `(px, py)` (`to_padded`; any equal
     shapes). With `clamp=True` each point is first clamped to the image (`[margin, margin +
     width - 1]`, likewise in y); with `clamp=False` the caller guarantees `1 <= px <= cols -
     2` and `1 <= py <= rows - 2` (within `margin - 1` px of the image), where the border
-    replication gives the clamped value exactly."""
+    replication gives the clamped value exactly.
+
+    `shared=False` reads the texels through one gather of a `cols + 2` pixel window, which
+    is fastest when XLA fuses it into the one consumer of the samples (the fitness's max
+    over each normal, or a store into a loop's carry). Where several consumers read the
+    samples in the same compiled program (the strongest-edge search's reductions straight
+    after sampling), XLA materialises the whole window, `cols + 2` floats a sample, and the
+    call is 40x slower under `vmap` (`benchmarks/perf_fitness.py`, "strongest edges of a
+    population"): pass `shared=True` to read two row pairs instead."""
     m = packed.margin
     if clamp:
         px = jnp.clip(px, m, m + packed.width - 1.0)
@@ -181,7 +190,10 @@ def sample_padded(packed: PackedImage, px: Array, py: Array, *, clamp: bool = Tr
         index = lax.stop_gradient(y0).astype(jnp.int32) * packed.cols + lax.stop_gradient(
             x0
         ).astype(jnp.int32)
-    t = _texels(packed.pixels, index, packed.cols)
+    if shared:
+        t = _two_pairs(packed.pixels, index, packed.cols)
+    else:
+        t = _texels(packed.pixels, index, packed.cols)
     fx = px - x0
     upper = t[..., 0] + fx * (t[..., 1] - t[..., 0])
     lower = t[..., 2] + fx * (t[..., 3] - t[..., 2])
@@ -285,13 +297,14 @@ def within_reach(packed: PackedImage, x: Array, y: Array, n_samples: int,
 
 
 def profiles_along(packed: PackedImage, points: Array, normals: Array, n_samples: int,
-                   spacing: float | Array) -> Float[Array, "K N"]:
+                   spacing: float | Array, *, shared: bool = False) -> Float[Array, "K N"]:
     """The `(K, N)` grey-level profiles of `points` `(N, 2)` along unit `normals`, sample `k`
     at `X_i + d_k n_i` (`profile_offsets`), clamped at the border (`within_reach`). Pure; the
-    searches' one way of sampling profiles."""
+    searches' one way of sampling profiles. `shared`: the profiles feed several consumers
+    in the same program (see `sample_padded`)."""
     x, y, clamp = within_reach(packed, points[:, 0], points[:, 1], n_samples, spacing)
     at = profile_points(jnp.stack([x, y], axis=-1), normals, profile_offsets(n_samples, spacing))
-    return sample_padded(packed, at[..., 0], at[..., 1], clamp=clamp)
+    return sample_padded(packed, at[..., 0], at[..., 1], clamp=clamp, shared=shared)
 
 
 @jax.jit

@@ -14,10 +14,13 @@ population is then reweighted by the refined shapes' fitness.
   lower index), so exactly `B` iterations are given out. A particle is given at most
   `max_per_particle`; what a cap cuts off is not passed on (documented loss, so the cost per
   frame never exceeds `B`). All-zero fitness shares the budget equally.
-- **Vectorised execution.** All particles iterate together in one `lax.while_loop` of
-  `max_i n_i` rounds; round `r` updates the particles with `n_i > r` and leaves the rest as
-  they were (a masked fixed-shape loop), so the work is `P x max_i n_i` iterations' worth of
-  arithmetic for `B` useful ones. With the thesis's 50/50, `max_i n_i` is a few.
+- **Execution at the budget's cost.** The iterations run in rounds of `W = ⌈B / cap⌉`
+  lanes (`cap` = `max_per_particle`): each round gives one iteration to each of the `W`
+  particles with the most iterations still owed (ties to the lower index), gathered into
+  one vmapped ASM iteration and scattered back. Serving the longest queues first finishes
+  in `max(max_i n_i, ⌈B / W⌉) <= cap` rounds (unit-length chains on `W` machines), so a
+  frame costs at most `W cap <= B + cap - 1` iteration slots whatever the shares: the
+  cost follows the budget, not the particle count times the largest share.
 - The refined state replaces the particle's `s` (its `s_prev`, the previous frame, is kept);
   an HPDM particle's patch becomes the nearest patch of its refined shape.
 """
@@ -28,7 +31,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Bool, Float, Int
 
 from .._validation import check_positive_int
 from ..fit import ASMOptions, asm_iteration
@@ -76,28 +79,43 @@ class ASMRefiner(eqx.Module):
             raise ValueError(f"options: expected a jaxshape.fit.ASMOptions, got "
                              f"{type(self.options).__name__}")
 
+    @property
+    def lanes(self) -> int:
+        """`W = ⌈budget / max_per_particle⌉`, the particles iterated together in a round."""
+        return -(-self.budget // self.max_per_particle)
+
     def __call__(self, key, model, particles: Particles, fitness: Float[Array, " P"],
                  image) -> Particles:
         """Refine a population `(P, d)` on the frame's `ASMImage` (its finest level)."""
         del key  # deterministic
         grey = image.grey[0]
         counts = allocate(fitness, self.budget, self.max_per_particle)
+        lanes = min(self.lanes, counts.shape[0])
         step = jax.vmap(lambda s: _iterate(model, grey, s, self.options))
 
         def cond(carry):
-            r, _ = carry
-            return r < jnp.max(counts)
+            return jnp.any(carry[0] > 0)
 
         def body(carry):
-            r, s = carry
-            new = step(s)
-            return r + 1, jnp.where((counts > r)[:, None], new, s)
+            owed, s = carry
+            index, active = serve(owed, lanes)
+            new = step(s[index])
+            s = s.at[index].set(jnp.where(active[:, None], new, s[index]))
+            return owed.at[index].add(-active.astype(owed.dtype)), s
 
-        _, s = lax.while_loop(cond, body, (jnp.int32(0), particles.s))
+        _, s = lax.while_loop(cond, body, (counts, particles.s))
         patch = particles.patch
-        if hasattr(model, "patches"):
+        if hasattr(model, "membership"):
             patch = jax.vmap(model.membership)(s[:, POSE_DIM:]).astype(jnp.int32)
         return Particles(s, particles.s_prev, patch)
+
+
+def serve(owed: Int[Array, " P"], lanes: int) -> tuple[Int[Array, " W"], Bool[Array, " W"]]:
+    """One round of the refiner's schedule: the `lanes` particles owed the most iterations
+    (ties to the lower index), and which of them are owed any. Distinct indices, so their
+    updates can be scattered back together."""
+    _, index = lax.top_k(owed, lanes)
+    return index, owed[index] > 0
 
 
 def _iterate(model, grey, s, options):

@@ -155,6 +155,95 @@ def test_markov_propagation_statistics(getkey):
     assert np.all(np.abs(np.bincount(near, minlength=3) / 4000 - t_row) < 4.5 * sd * np.sqrt(5))
 
 
+def test_pseudo_count_is_a_dirichlet_prior_on_each_row():
+    rng = np.random.default_rng(2)
+    p = make_patches()
+    labels = [[0, 0, 1, 1, 0, 1, 1, 0], [1, 1, 0, 0, 0, 0]]  # 0 -> 2 and 1 -> 2 never seen
+    seqs = [labelled_sequence(rng, p, lab) for lab in labels]
+    counts = hand_counts(labels, 3)
+    for alpha in (0.0, 0.5):
+        t = np.asarray(tr.transition_matrix(p, seqs, pseudo_count=alpha))
+        expect = (counts + alpha) / np.maximum(counts.sum(1, keepdims=True) + 3 * alpha, 1)
+        if alpha == 0:
+            expect[2] = [0.0, 0.0, 1.0]  # an empty row stays an identity row
+        np.testing.assert_allclose(t, expect, atol=1e-6)
+    assert np.asarray(tr.transition_matrix(p, seqs))[0, 2] == 0  # the thesis: no wormhole
+    fitted = tr.MarkovDynamics.fit(p, seqs, pseudo_count=0.5)
+    np.testing.assert_allclose(fitted.transition, (counts + 0.5) / (
+        counts.sum(1, keepdims=True) + 1.5), atol=1e-6)
+    with pytest.raises(ValueError, match="pseudo_count"):
+        tr.transition_matrix(p, seqs, pseudo_count=-1.0)
+
+
+@pytest.mark.parametrize("landing", ["centre", "nearest"])
+def test_each_landing_sends_the_matrix_row_to_each_patch(getkey, landing):
+    """Whatever the landing, the destination of a particle in patch 0 follows row 0 of `T`;
+    a jump lands on the destination's centre ("centre") or at the point of its ±2 s.d. box
+    nearest the old shape ("nearest", `Patches.box_limit`), spread along its own axes."""
+    p = make_patches()
+    t_row = np.array([0.5, 0.3, 0.2])
+    dyn = markov(p, [t_row, [0.1, 0.8, 0.1], [0.2, 0.2, 0.6]], spread=0.0, landing=landing)
+    seed = np.array([100.0, 50.0, 0.1, 0.2, 1.0, 3.0], np.float32)  # b in patch 0
+    out = propagate_all(dyn, getkey(), population(seed))
+    patch, b = np.asarray(out.patch), np.asarray(out.s[:, 4:], np.float64)
+    freq = np.bincount(patch, minlength=3) / N_SAMPLES
+    assert np.all(np.abs(freq - t_row) < 4.5 * np.sqrt(t_row * (1 - t_row) / N_SAMPLES))
+    origin = np.asarray(p.origin, np.float64)
+    axes, lam = np.asarray(p.axes, np.float64), np.asarray(p.variances, np.float64)
+    for j in (1, 2):
+        if landing == "centre":
+            expect = origin[j]
+        else:  # project onto patch j, clip each coordinate to ±2√λ (NumPy reference)
+            y = np.clip(axes[j].T @ (seed[4:] - origin[j]), -2 * np.sqrt(lam[j]),
+                        2 * np.sqrt(lam[j]))
+            expect = origin[j] + axes[j] @ y
+        np.testing.assert_allclose(b[patch == j], np.broadcast_to(expect, b[patch == j].shape),
+                                   atol=1e-4)
+    np.testing.assert_allclose(b[patch == 0], np.broadcast_to(seed[4:], b[patch == 0].shape))
+    with pytest.raises(ValueError, match="landing"):
+        markov(p, np.eye(3), landing="far")
+
+
+def _compose_reference(pose, d):
+    c, s, scale = np.cos(pose[3]), np.sin(pose[3]), np.exp(pose[2])
+    t = pose[:2] + scale * np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+    return np.array([t[0], t[1], pose[2] + d[2], pose[3] + d[3]])
+
+
+def test_jump_pose_is_learned_in_the_shape_frame_and_applied_on_a_jump(getkey):
+    """Training moves 0 -> 1 always change the pose by the same relative similarity `D`
+    (in the old shape's frame) from whatever pose they start: the fit recovers `D`, and a
+    propagated jump composes it with the particle's pose, a stay does not."""
+    rng = np.random.default_rng(3)
+    p = make_patches()
+    d = np.array([2.0, -1.0, 0.2, 0.1])
+    seqs = []
+    for _ in range(6):
+        pose = np.array([rng.uniform(50, 150), rng.uniform(50, 150), rng.uniform(-0.3, 0.3),
+                         rng.uniform(-1, 1)])
+        states = [np.concatenate([pose, np.asarray(p.origin[0])])]
+        for label in (0, 1, 1, 0, 0):  # stays keep the pose; 1 -> 0 moves by -D's inverse
+            prev = states[-1]
+            new_pose = prev[:4].copy()
+            if label == 1 and np.allclose(prev[4:], p.origin[0]):
+                new_pose = _compose_reference(prev[:4], d)
+            states.append(np.concatenate([new_pose, np.asarray(p.origin[label])]))
+        seqs.append(np.stack(states).astype(np.float32))
+    dyn = tr.MarkovDynamics.fit(p, seqs, jump_pose=True, pose_sd=(1e-6,) * 4, spread=0.0)
+    np.testing.assert_allclose(np.asarray(dyn.jump_pose[0, 1]), d, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(dyn.jump_pose[0, 2]), 0.0)  # never seen
+    seed = np.array([80.0, 60.0, 0.1, 0.5, 0.2, -0.1], np.float32)  # b in patch 0
+    out = propagate_all(dyn, getkey(), population(seed, n=4000))
+    patch, pose = np.asarray(out.patch), np.asarray(out.s[:, :4], np.float64)
+    assert 0 < (patch == 1).mean() < 1
+    np.testing.assert_allclose(pose[patch == 1], np.broadcast_to(
+        _compose_reference(seed[:4].astype(np.float64), d), pose[patch == 1].shape), atol=1e-3)
+    np.testing.assert_allclose(pose[patch == 0], np.broadcast_to(seed[:4], pose[patch == 0].shape),
+                               atol=1e-4)
+    with pytest.raises(ValueError, match="jump_pose"):
+        tr.MarkovDynamics.fit(p, [s[:, 4:] for s in seqs], jump_pose=True)
+
+
 def test_soft_source_patch_follows_soft_membership(getkey):
     p = make_patches(scale=0.12)  # origins 1.2 apart: overlapping influences
     dyn = markov(p, np.eye(3), membership="soft")  # always stay: the label is the source

@@ -38,6 +38,8 @@ from ._sequences import check_sequences, stack_pairs
 from ._state import POSE_DIM, AbstractDynamics, Particles
 
 MEMBERSHIPS = ("nearest", "soft")
+LANDINGS = ("centre", "nearest")
+_LANDING_RADIUS = 2.0  # s.d.: `landing="nearest"` lands in the destination's ±2 s.d. box
 
 
 def _patches_of(model, name: str = "hpdm") -> Patches:
@@ -71,15 +73,18 @@ def _pair_counts(p, valid):
     return (p[:-1] * valid.astype(p.dtype)[:, None]).T @ p[1:]
 
 
-def _normalise(counts):
-    """Eq 5.2, rows with no counts becoming identity rows."""
+def _normalise(counts, pseudo_count: float = 0.0):
+    """Eq 5.2 after adding `pseudo_count` to every entry (a symmetric Dirichlet prior on
+    each row; 0: the thesis), rows with no counts becoming identity rows."""
+    counts = counts + jnp.asarray(pseudo_count, counts.dtype)
     total = jnp.sum(counts, axis=1, keepdims=True)
     has = total > 0
     eye = jnp.eye(counts.shape[0], dtype=counts.dtype)
     return jnp.where(has, counts / jnp.where(has, total, jnp.ones_like(total)), eye)
 
 
-def transition_matrix(hpdm_or_patches, sequences, soft: bool = False) -> Float[Array, "k k"]:
+def transition_matrix(hpdm_or_patches, sequences, soft: bool = False,
+                      pseudo_count: float = 0.0) -> Float[Array, "k k"]:
     """The Markov transition matrix between patches (eqs 5.1-5.2).
 
     `T' = Σ_e p(x_e) p(y_e)ᵀ` over every pair of consecutive shapes `(x_e, y_e)` within a
@@ -95,12 +100,17 @@ def transition_matrix(hpdm_or_patches, sequences, soft: bool = False) -> Float[A
       pose part ignored.
     - `soft`: `p(x)` as the one-hot vector of the nearest patch (False: the thesis) or the
       soft membership `Patches.soft_membership` (True: the first extension of §5.6).
+    - `pseudo_count`: added to every count before normalising, `T_ab = (T'_ab + α) /
+      (Σ_j T'_aj + k α)`: a transition never seen in training keeps a small probability
+      (0: the thesis, where it has none).
 
     **Returns:** `(k, k)` the row-stochastic transition matrix.
     """
     patches = _patches_of(hpdm_or_patches, "hpdm_or_patches")
+    pseudo_count = check_positive_float(pseudo_count, "pseudo_count", allow_zero=True)
     frames, valid = stack_pairs(_shape_sequences(sequences, patches))
-    return _normalise(_pair_counts(_memberships(patches, frames, bool(soft)), valid))
+    return _normalise(_pair_counts(_memberships(patches, frames, bool(soft)), valid),
+                      pseudo_count)
 
 
 def cumulative_matrix(transition: ArrayIn) -> Float[Array, "k k"]:
@@ -145,6 +155,43 @@ def _fit_drift(patches: Patches, frames, valid, p, ridge: float):
     return jnp.asarray(dmat, jnp.float32), jnp.asarray(doff, jnp.float32)
 
 
+def _wrap(angle):
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def _fit_jump_pose(patches: Patches, sequences, name: str = "sequences"):
+    """`(k, k, 4)` the mean relative pose of each move between two different patches:
+    `D_ab = (R(-θ) (t' - t) / s, log s' - log s, θ' - θ)` over the training pairs that moved
+    from `a` to `b` (nearest-patch membership), zero for a move never seen. `D` is in the
+    old shape's own frame, so it applies to a particle at any pose (`_compose`)."""
+    t = patches.origin.shape[1]
+    seqs = check_sequences(sequences, name, min_length=2, width=(t + POSE_DIM,))
+    k = patches.k
+    total, count = np.zeros((k, k, POSE_DIM)), np.zeros((k, k))
+    for seq in seqs:
+        seq = np.asarray(seq, np.float64)
+        lab = np.asarray(jax.vmap(patches.nearest)(jnp.asarray(seq[:, POSE_DIM:], jnp.float32)))
+        x, y, a, b = seq[:-1], seq[1:], lab[:-1], lab[1:]
+        c, sn, scale = np.cos(x[:, 3]), np.sin(x[:, 3]), np.exp(x[:, 2])
+        dt = y[:, :2] - x[:, :2]
+        local = np.stack([c * dt[:, 0] + sn * dt[:, 1], -sn * dt[:, 0] + c * dt[:, 1]], -1)
+        d = np.concatenate([local / scale[:, None], (y[:, 2] - x[:, 2])[:, None],
+                            _wrap(y[:, 3] - x[:, 3])[:, None]], axis=1)
+        move = a != b
+        np.add.at(total, (a[move], b[move]), d[move])
+        np.add.at(count, (a[move], b[move]), 1.0)
+    mean = total / np.maximum(count, 1.0)[..., None]
+    return jnp.asarray(mean, jnp.float32)
+
+
+def _compose(pose, d):
+    """The pose `pose ∘ d` (`(t_x, t_y, log s, θ)` each), `d` relative to `pose`'s frame:
+    `t + s R(θ) d_t`, `log s + d_s`, `θ + d_θ`."""
+    c, sn, scale = jnp.cos(pose[3]), jnp.sin(pose[3]), jnp.exp(pose[2])
+    t = pose[:2] + scale * jnp.stack([c * d[0] - sn * d[1], sn * d[0] + c * d[1]])
+    return jnp.concatenate([t, pose[2:] + d[2:]])
+
+
 def patch_emissions(patches: Patches, floor: float = 0.1):
     """Each patch as a Gaussian in global PCA space, the HMM view of §5.6: mean `b̄_a`,
     covariance `P_a diag(λ_a) P_aᵀ + f I`. The floor `f` is `floor` times the smallest
@@ -182,9 +229,14 @@ class MarkovDynamics(AbstractDynamics):
     2. the destination `b*`: the smallest `j` with `C_aj > z`, `z ~ U[0, 1)` (eq 5.3);
     3. the new shape, `Ω` standard normal on the destination's axes (none on padding):
        `b' = b + P_b* Λ_b* Ω · spread` when `b* = a`, `b' = b̄_b* + P_b* Λ_b* Ω · spread`
-       on a jump, `Λ = diag(√λ)` (eq 5.4); with `use_drift`, a stay moves to
-       `b + D_a (b - b̄_a) + c_a` before the noise;
-    4. the pose: `pose + pose_sd · ω`; the new particle's `patch` is `b*`.
+       on a jump, `Λ = diag(√λ)` (eq 5.4); with `landing="nearest"` a jump starts from the
+       point of the destination's ±2 s.d. box nearest `b` (`Patches.box_limit`) instead of
+       its centre; with `use_drift`, a stay moves to `b + D_a (b - b̄_a) + c_a` before the
+       noise;
+    4. the pose: `pose + pose_sd · ω`; with `use_jump_pose` a jump first moves it by the
+       mean relative pose `J_ab*` the training moves from `a` to `b*` made (a shape's pose
+       jumps with it: landmarks equally spaced round a silhouette slide when its outline
+       changes suddenly); the new particle's `patch` is `b*`.
 
     **Fields:**
     - `transition`: `(k, k)` `T` (eq 5.2).
@@ -196,6 +248,10 @@ class MarkovDynamics(AbstractDynamics):
       `c_a`, or None.
     - `membership`: `"nearest"` or `"soft"` (static), how the source patch is chosen.
     - `use_drift`: whether stays drift (static).
+    - `landing`: `"centre"` (the thesis) or `"nearest"` (static), where a jump lands.
+    - `jump_pose`: `(k, k, 4)` `J`, the mean relative pose of each move between patches
+      (`(t_x, t_y)` in the old shape's frame, `log s`, `θ`), or None.
+    - `use_jump_pose`: whether a jump applies `J` (static).
     """
 
     transition: Float[Array, "k k"]
@@ -207,6 +263,9 @@ class MarkovDynamics(AbstractDynamics):
     drift_offset: Float[Array, "k t"] | None = None
     membership: str = eqx.field(static=True, default="nearest")
     use_drift: bool = eqx.field(static=True, default=False)
+    landing: str = eqx.field(static=True, default="centre")
+    jump_pose: Float[Array, "k k 4"] | None = None
+    use_jump_pose: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         k, t = self.patches.origin.shape
@@ -222,6 +281,12 @@ class MarkovDynamics(AbstractDynamics):
             raise ValueError(
                 f"membership: expected one of {MEMBERSHIPS}, got {self.membership!r}"
             )
+        if self.landing not in LANDINGS:
+            raise ValueError(f"landing: expected one of {LANDINGS}, got {self.landing!r}")
+        if self.use_jump_pose and (self.jump_pose is None
+                                   or self.jump_pose.shape != (k, k, POSE_DIM)):
+            raise ValueError(f"jump_pose: use_jump_pose needs a ({k}, {k}, 4) array, got "
+                             f"{None if self.jump_pose is None else self.jump_pose.shape}")
         if self.use_drift:
             if self.drift_matrix is None or self.drift_offset is None:
                 raise ValueError("use_drift: needs drift_matrix and drift_offset")
@@ -247,6 +312,9 @@ class MarkovDynamics(AbstractDynamics):
         spread: float = 1.0,
         drift: bool = False,
         ridge: float = 1e-2,
+        pseudo_count: float = 0.0,
+        landing: str = "centre",
+        jump_pose: bool = False,
     ) -> MarkovDynamics:
         """Learn the Markov dynamics from training sequences (eqs 5.1-5.3).
 
@@ -265,21 +333,32 @@ class MarkovDynamics(AbstractDynamics):
           less than `t + 2` such weight gets zero drift.
         - `ridge`: the drift's ridge on `D_a`, relative to the pair weight times the
           patch's mean variance.
+        - `pseudo_count`: the prior count on every transition (see `transition_matrix`).
+        - `landing`: where a jump lands, `"centre"` or `"nearest"` (class docstring).
+        - `jump_pose`: also learn the mean relative pose of each move between patches and
+          apply it on a jump (class docstring); needs `(T_i, 4 + t)` state sequences.
 
         **Returns:** the fitted `MarkovDynamics`.
         """
         patches = _patches_of(hpdm)
         if membership not in MEMBERSHIPS:
             raise ValueError(f"membership: expected one of {MEMBERSHIPS}, got {membership!r}")
+        if landing not in LANDINGS:
+            raise ValueError(f"landing: expected one of {LANDINGS}, got {landing!r}")
+        pseudo_count = check_positive_float(pseudo_count, "pseudo_count", allow_zero=True)
         pose_sd = check_pose_sd(pose_sd)
         spread = check_positive_float(spread, "spread", allow_zero=True)
         ridge = check_positive_float(ridge, "ridge", allow_zero=True)
         frames, valid = stack_pairs(_shape_sequences(sequences, patches))
         p = _memberships(patches, frames, bool(soft))
-        transition = _normalise(_pair_counts(p, valid))
-        dmat = doff = None
+        transition = _normalise(_pair_counts(p, valid), pseudo_count)
+        dmat = doff = jump = None
         if drift:
             dmat, doff = _fit_drift(patches, frames, valid, p, ridge)
+        if jump_pose:
+            t = patches.origin.shape[1]
+            jump = _fit_jump_pose(patches, sequences, f"sequences (jump_pose=True needs the "
+                                                      f"pose: (T_i, {t + POSE_DIM}) states)")
         return cls(
             transition=transition,
             cumulative=cumulative_matrix(transition),
@@ -290,6 +369,9 @@ class MarkovDynamics(AbstractDynamics):
             drift_offset=doff,
             membership=membership,
             use_drift=bool(drift),
+            landing=landing,
+            jump_pose=jump,
+            use_jump_pose=bool(jump_pose),
         )
 
     def source_patch(self, u: Float[Array, ""], b: Float[Array, " t"]):
@@ -321,8 +403,14 @@ class MarkovDynamics(AbstractDynamics):
         stay = b
         if self.use_drift:
             stay = b + self.drift_matrix[a] @ (b - p.origin[a]) + self.drift_offset[a]
-        b_new = jnp.where(dest == a, stay, p.origin[dest]) + noise
-        pose = s[:POSE_DIM] + self.pose_sd * normals[n_axes:]
+        arrival = p.origin[dest]
+        if self.landing == "nearest":
+            arrival = p.box_limit(b, _LANDING_RADIUS)[dest]
+        b_new = jnp.where(dest == a, stay, arrival) + noise
+        pose = s[:POSE_DIM]
+        if self.use_jump_pose:
+            pose = jnp.where(dest == a, pose, _compose(pose, self.jump_pose[a, dest]))
+        pose = pose + self.pose_sd * normals[n_axes:]
         return Particles(jnp.concatenate([pose, b_new]), s, dest.astype(jnp.int32))
 
     def refine(self, sequences, n_iter: int = 10, floor: float = 0.1) -> MarkovDynamics:

@@ -10,10 +10,13 @@
 from ._asm import ASMImage as ASMImage
 from ._asm import ASMOptions as ASMOptions
 from ._asm import ASMResult as ASMResult
+from ._asm import ASMState as ASMState
 from ._asm import ASMTrack as ASMTrack
 from ._asm import asm as asm
 from ._asm import asm_iteration as asm_iteration
 from ._asm import asm_search as asm_search
+from ._asm import asm_start as asm_start
+from ._asm import asm_step as asm_step
 from ._asm import asm_track as asm_track
 from ._asm import prepare_image as prepare_image
 from ._asm import prepare_levels as prepare_levels

@@ -68,7 +68,6 @@ from ..image._evidence import (
     _edge_image,
     _gaussian_taps,
     _smooth_axis,
-    _strongest_edges,
     edges_from_profiles,
 )
 from ..image._fitness import compiled_fitness
@@ -325,6 +324,51 @@ def _update(model, pose, b, x, X, normals, ev, opts: ASMOptions):
     return new_pose, new_b, new_x, new_X, moved
 
 
+class ASMState(eqx.Module):
+    """One shape part-way through an ASM search: what the next iteration reads. The
+    profiles are sampled as soon as the instance is made and carried to the next iteration
+    (sampled and searched in one compiled step, XLA would recompute every sample for each
+    of the peak search's reductions). Batched leaves when vmapped.
+
+    **Fields:** `pose`; `b` `(t,)`; `x` `(N, 2)` the instance in the model frame; `X`
+    `(N, 2)` in the image; `normals` `(N, 2)` at `X`; `profile` `(K, N)` the grey-level
+    profiles along them (`image.profiles_along`)."""
+
+    pose: Similarity2D
+    b: Float[Array, " t"]
+    x: Float[Array, "N 2"]
+    X: Float[Array, "N 2"]
+    normals: Float[Array, "N 2"]
+    profile: Float[Array, "K N"]
+
+
+def _observed(model, grey, pose, b, x, X, options: ASMOptions) -> ASMState:
+    normals = contour_normals(X, options.closed, options.parts)
+    profile = profiles_along(grey, X, normals, options.n_samples, options.spacing)
+    return ASMState(pose, b, x, X, normals, profile)
+
+
+def asm_start(model: AbstractShapeModel, grey: PackedImage, pose: Similarity2D,
+              b: Float[Array, " t"], options: ASMOptions = ASMOptions()) -> ASMState:
+    """The search state at `(pose, b)` on one pyramid level's smoothed grey image
+    (`ASMImage.grey[level]`): the instance, its normals and its profiles. Pure, no checks."""
+    x = model.from_params(b)
+    return _observed(model, grey, pose, b, x, pose.apply(x), options)
+
+
+def asm_step(model: AbstractShapeModel, grey: PackedImage, state: ASMState,
+             options: ASMOptions = ASMOptions()) -> tuple[ASMState, Float[Array, ""]]:
+    """One ASM iteration (steps 1-5 of the module docstring) from a search state: the
+    strongest edge along each carried profile, the pose and shape update, then the new
+    instance's profiles. Returns the new state and the landmarks' mean movement in px.
+    Pure, no checks; `vmap` it over a population (the hybrid tracker of §5.5 does)."""
+    ev = edges_from_profiles(state.profile, state.normals, jnp.float32(options.spacing),
+                             jnp.float32(options.min_strength), polarity=options.polarity)
+    pose, b, x, X, moved = _update(model, state.pose, state.b, state.x, state.X,
+                                   state.normals, ev, options)
+    return _observed(model, grey, pose, b, x, X, options), moved
+
+
 def asm_iteration(
     model: AbstractShapeModel,
     grey: PackedImage,
@@ -332,56 +376,42 @@ def asm_iteration(
     b: Float[Array, " t"],
     options: ASMOptions = ASMOptions(),
 ) -> tuple[Similarity2D, Float[Array, " t"], Float[Array, "N 2"], Float[Array, ""]]:
-    """One ASM iteration (steps 1-5 of the module docstring) on one pyramid level's smoothed
-    grey image (`ASMImage.grey[level]`), for one shape: pure, no checks; `vmap` it over a
-    population (the hybrid tracker of §5.5 does). Returns the new pose, the new
-    (constrained) `b`, the new instance in the image `(N, 2)`, and the landmarks' mean
-    movement in px."""
-    x = model.from_params(b)
-    X = pose.apply(x)
-    normals = contour_normals(X, options.closed, options.parts)
-    ev = _strongest_edges(grey, X, normals, options.n_samples, options.spacing,
-                          jnp.float32(options.min_strength), polarity=options.polarity)
-    new_pose, new_b, _, new_X, moved = _update(model, pose, b, x, X, normals, ev, options)
-    return new_pose, new_b, new_X, moved
+    """One ASM iteration from `(pose, b)`: `asm_step(asm_start(...))`. Returns the new pose,
+    the new (constrained) `b`, the new instance in the image `(N, 2)`, and the landmarks'
+    mean movement in px. For several iterations in a loop, carry `asm_step`'s state."""
+    state, moved = asm_step(model, grey, asm_start(model, grey, pose, b, options), options)
+    return state.pose, state.b, state.X, moved
 
 
 def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions, tol):
-    """The iterations on one level, in one `lax.while_loop`.
+    """The iterations on one level, in one `lax.while_loop` carrying an `ASMState`.
 
     Each iteration ends by sampling the grey-level profiles of the instance it has just made,
     and the loop carries them to the next iteration with the instance itself in both frames
-    (values carried between iterations are stored; values made and used within one are
-    fused by XLA, which would otherwise recompute every profile sample once for each of its
-    uses in the strongest-edge search). With `opts.history` each iteration's instance is
+    (`ASMState`: values carried between iterations are stored; values made and used within
+    one are fused by XLA, which would otherwise recompute every profile sample once for each
+    of its uses in the strongest-edge search). With `opts.history` each iteration's instance is
     recorded and the fitness history scored for all of them at once after the loop (NaN
     instances, for iterations not run, score NaN); without it, only the last instance is."""
     grey = image.grey[level]
-    spacing, min_strength = jnp.float32(opts.spacing), jnp.float32(opts.min_strength)
 
-    def observe(X):
-        normals = contour_normals(X, opts.closed, opts.parts)
-        # (K, N), as edges_from_profiles reads them
-        return normals, profiles_along(grey, X, normals, opts.n_samples, opts.spacing)
-
-    def body(state):
-        pose, b, x, X, normals, profile, it, _, shapes = state
-        ev = edges_from_profiles(profile, normals, spacing, min_strength,
-                                 polarity=opts.polarity)
-        pose, b, x, X_new, moved = _update(model, pose, b, x, X, normals, ev, opts)
+    def body(carry):
+        state, it, _, shapes = carry
+        state, moved = asm_step(model, grey, state, opts)
         if opts.history:
-            shapes = lax.dynamic_update_index_in_dim(shapes, X_new, it, 0)
-        return (pose, b, x, X_new, *observe(X_new), it + 1, moved, shapes)
+            shapes = lax.dynamic_update_index_in_dim(shapes, state.X, it, 0)
+        return state, it + 1, moved, shapes
 
-    def cond(state):
-        it, moved = state[6], state[7]
+    def cond(carry):
+        it, moved = carry[1], carry[2]
         return (it < opts.n_iter) & ~(moved <= tol)
 
-    x = model.from_params(b)
-    X = pose.apply(x)
-    shapes0 = jnp.full((opts.n_iter,) + X.shape, jnp.nan, jnp.float32) if opts.history else None
-    init = (pose, b, x, X, *observe(X), jnp.int32(0), jnp.float32(jnp.inf), shapes0)
-    pose, b, _, X, _, _, it, moved, shapes = lax.while_loop(cond, body, init)
+    state = asm_start(model, grey, pose, b, opts)
+    shapes0 = (jnp.full((opts.n_iter,) + state.X.shape, jnp.nan, jnp.float32) if opts.history
+               else None)
+    state, it, moved, shapes = lax.while_loop(
+        cond, body, (state, jnp.int32(0), jnp.float32(jnp.inf), shapes0))
+    pose, b, X = state.pose, state.b, state.X
     fit = compiled_fitness(opts.closed, opts.n_samples, float(opts.spacing), False, opts.parts)
     sigma = jnp.float32(half_length(opts.n_samples, opts.spacing) / 2)
     if opts.history:

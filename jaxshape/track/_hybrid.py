@@ -14,13 +14,15 @@ population is then reweighted by the refined shapes' fitness.
   lower index), so exactly `B` iterations are given out. A particle is given at most
   `max_per_particle`; what a cap cuts off is not passed on (documented loss, so the cost per
   frame never exceeds `B`). All-zero fitness shares the budget equally.
-- **Execution at the budget's cost.** The iterations run in rounds of `W = ⌈B / cap⌉`
-  lanes (`cap` = `max_per_particle`): each round gives one iteration to each of the `W`
-  particles with the most iterations still owed (ties to the lower index), gathered into
-  one vmapped ASM iteration and scattered back. Serving the longest queues first finishes
-  in `max(max_i n_i, ⌈B / W⌉) <= cap` rounds (unit-length chains on `W` machines), so a
-  frame costs at most `W cap <= B + cap - 1` iteration slots whatever the shares: the
-  cost follows the budget, not the particle count times the largest share.
+- **Execution at the budget's cost.** Every particle's ASM search state (`fit.ASMState`,
+  its profiles included) is made once and carried between rounds. The iterations run in
+  rounds of `W = ⌈B / cap⌉` lanes (`cap` = `max_per_particle`): each round gives one
+  iteration to each of the `W` particles with the most iterations still owed (ties to the
+  lower index), gathered into one vmapped ASM iteration and scattered back. Serving the
+  longest queues first finishes in `max(max_i n_i, ⌈B / W⌉) <= cap` rounds (unit-length
+  chains on `W` machines), so a frame costs at most `W cap <= B + cap - 1` iteration slots
+  whatever the shares: the cost follows the budget, not the particle count times the
+  largest share.
 - The refined state replaces the particle's `s` (its `s_prev`, the previous frame, is kept);
   an HPDM particle's patch becomes the nearest patch of its refined shape.
 """
@@ -34,7 +36,7 @@ from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
 from .._validation import check_positive_int
-from ..fit import ASMOptions, asm_iteration
+from ..fit import ASMOptions, ASMState, asm_start, asm_step
 from ._state import POSE_DIM, Particles, pose_of, state_vector
 
 
@@ -89,21 +91,30 @@ class ASMRefiner(eqx.Module):
         """Refine a population `(P, d)` on the frame's `ASMImage` (its finest level)."""
         del key  # deterministic
         grey = image.grey[0]
+        opts = self.options
         counts = allocate(fitness, self.budget, self.max_per_particle)
         lanes = min(self.lanes, counts.shape[0])
-        step = jax.vmap(lambda s: _iterate(model, grey, s, self.options))
+        # every particle's search state, profiles included, carried between rounds (so each
+        # round's samples feed one consumer: the carry)
+        state = jax.vmap(lambda s: asm_start(model, grey, pose_of(s), s[POSE_DIM:], opts))(
+            particles.s)
 
         def cond(carry):
             return jnp.any(carry[0] > 0)
 
         def body(carry):
-            owed, s = carry
+            owed, state = carry
             index, active = serve(owed, lanes)
-            new = step(s[index])
-            s = s.at[index].set(jnp.where(active[:, None], new, s[index]))
-            return owed.at[index].add(-active.astype(owed.dtype)), s
+            old = jax.tree.map(lambda leaf: leaf[index], state)
+            new = jax.vmap(lambda st: _step(model, grey, st, opts))(old)
+            keep = jax.tree.map(
+                lambda n, o: jnp.where(active.reshape((-1,) + (1,) * (n.ndim - 1)), n, o),
+                new, old)
+            state = jax.tree.map(lambda leaf, k: leaf.at[index].set(k), state, keep)
+            return owed.at[index].add(-active.astype(owed.dtype)), state
 
-        _, s = lax.while_loop(cond, body, (counts, particles.s))
+        _, state = lax.while_loop(cond, body, (counts, state))
+        s = state_vector(state.pose, state.b)
         patch = particles.patch
         if hasattr(model, "membership"):
             patch = jax.vmap(model.membership)(s[:, POSE_DIM:]).astype(jnp.int32)
@@ -118,13 +129,13 @@ def serve(owed: Int[Array, " P"], lanes: int) -> tuple[Int[Array, " W"], Bool[Ar
     return index, owed[index] > 0
 
 
-def _iterate(model, grey, s, options):
-    pose, b, _, _ = asm_iteration(model, grey, pose_of(s), s[POSE_DIM:], options)
-    new = state_vector(pose, b)
+def _step(model, grey, state: ASMState, options) -> ASMState:
+    new, _ = asm_step(model, grey, state, options)
     # an iteration that collapses the scale (or meets no edges in a degenerate frame) leaves
     # the particle where it was rather than poisoning the population with NaN
-    ok = jnp.all(jnp.isfinite(new)) & (pose.scale > 0)
-    return jnp.where(ok, new, s)
+    ok = (jnp.all(jnp.isfinite(state_vector(new.pose, new.b))) & (new.pose.scale > 0)
+          & jnp.all(jnp.isfinite(new.profile)))
+    return jax.tree.map(lambda n, o: jnp.where(ok, n, o), new, state)
 
 
 def hybrid_tracker(

@@ -39,6 +39,7 @@ import collections
 import sys
 import time
 
+import _claims
 import _common
 import jax
 import jax.numpy as jnp
@@ -126,6 +127,81 @@ def mean_of(setting, which="annotator", stat="mean"):
     return setting[which].get(stat)
 
 
+def _change(a: dict, b: dict):
+    """The annotator's mean error at setting `b` less that at `a`, with the 95% half-width
+    of the difference of two independent means; None where either has no mean."""
+    a, b = a["annotator"], b["annotator"]
+    if "mean" not in a or "mean" not in b:
+        return None
+    return b["mean"] - a["mean"], float(np.hypot(a["ci95"], b["ci95"]))
+
+
+def _ends(settings: list[dict]):
+    """The change from the first to the last of `settings` that has a mean."""
+    have = [s for s in settings if "mean" in s["annotator"]]
+    return _change(have[0], have[-1]) if len(have) >= 2 else None
+
+
+def _worst(changes: list):
+    """The largest (least falling) of `changes`; None if any is missing."""
+    return None if not changes or None in changes else max(changes, key=lambda c: c[0])
+
+
+def _fall_claim(text: str, thesis: str, change, note: str, quick: bool) -> dict:
+    if change is None:
+        return _claims.claim(text, thesis, float("nan"), held=False, tested=not quick,
+                             note=f"a setting with no accepted pivot; {note}")
+    d, half = change
+    return _claims.claim(text, thesis, d, held=d < 0, interval=(d - half, d + half),
+                         tested=not quick, note=note)
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's trends of Fig 3.11 in the annotator's mean pivot error, from the sweeps as
+    the JSON holds them (`sweep_a`, `sweep_E`, `sweep_P`: lists of `run_setting` records).
+    Each is a change between two settings (px; negative: the error falls) with the 95%
+    interval of a difference of two independent means. A --quick run has two values per
+    sweep and a few trials per setting: it tests none of them."""
+    grid = {(s["sigma_a_deg"], s["sigma_n_px"]): s for s in results["sweep_a"]}
+    sigma_as = sorted({k[0] for k in grid})
+    sigma_ns = sorted({k[1] for k in grid})
+    by_e = sorted(results["sweep_E"], key=lambda s: s["n_examples"])
+    by_p = sorted(results["sweep_P"], key=lambda s: s["n_landmarks"])
+    out = []
+    d = _worst([_ends([grid[(sa, sn)] for sa in sigma_as]) for sn in sigma_ns])
+    out.append(_fall_claim(
+        "annotator's pivot error falls as the angle spread rises", "falls", d,
+        f"the least fall from σa {sigma_as[0]:g} to {sigma_as[-1]:g} deg over σn; held if "
+        f"it falls at every σn", quick))
+    d = _worst([_ends([grid[(sa, sn)] for sn in sigma_ns[::-1]]) for sa in sigma_as])
+    out.append(_fall_claim(
+        "annotator's pivot error falls as the landmark noise falls", "falls", d,
+        f"the least fall from σn {sigma_ns[-1]:g} to {sigma_ns[0]:g} px over σa; held if "
+        f"it falls at every σa", quick))
+    d = _ends(by_e)
+    out.append(_fall_claim(
+        "annotator's pivot error falls with the number of examples E", "falls", d,
+        f"from E = {by_e[0]['n_examples']} to {by_e[-1]['n_examples']}", quick))
+    e_means = [s["annotator"].get("mean") for s in by_e]
+    late = [s["annotator"].get("mean") for s in by_e if s["n_examples"] >= 25]
+    ok = (d is not None and d[0] < 0 and len(late) >= 2 and None not in late
+          and e_means[0] is not None and e_means[0] > late[-1])
+    share = (late[0] - late[-1]) / (e_means[0] - late[-1]) if ok else float("nan")
+    out.append(_claims.claim(
+        "little gain in the annotator's pivot error above E = 25", "little above E≈25",
+        share, held=bool(ok and share < 0.25), tested=not quick,
+        note="the fall from the first E >= 25 to the largest E as a share of the fall from the "
+             "smallest E to the largest; held under 0.25"))
+    steps = [_change(a, b) for a, b in zip(by_p, by_p[1:])]
+    d = _worst(steps)
+    out.append(_fall_claim(
+        "annotator's pivot error falls steadily with the number of landmarks P",
+        "falls steadily", d,
+        f"the least fall of a step over P = {', '.join(str(s['n_landmarks']) for s in by_p)}; "
+        f"held if it falls at every step", quick))
+    return out
+
+
 def main():
     p = _common.parser(__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=None, help="trials per setting")
@@ -210,12 +286,12 @@ def main():
     held = all(found.values())
     fail_a = np.mean([s["annotator"]["failure_rate"] for s in grid.values()])
     fail_e = np.mean([s["annotator"]["failure_rate"] for s in by_e.values()])
-    outcome = (f"outcome: annotator mean error: {words(found)}; its median: {words(typical)}; "
-               f"with the true sets: {words(given)}; the thesis's trends "
-               f"{'held' if held else 'did not all hold'} for the annotator's mean error "
-               f"(no pivot accepted in {fail_a:.0%} of the trials of (a), {fail_e:.0%} of the "
-               f"E sweep)")
-    print(outcome)
+    print(f"trends of the annotator's mean error: {words(found)}; its median: {words(typical)};"
+          f" with the true sets: {words(given)} (no pivot accepted in {fail_a:.0%} of the "
+          f"trials of (a), {fail_e:.0%} of the E sweep)")
+    sweeps = {"sweep_a": [grid[k] for k in grid], "sweep_E": list(by_e.values()),
+              "sweep_P": list(by_p.values())}
+    claim_list = _claims.report(claims(sweeps, args.quick))
 
     if args.plot:
         plot(grid, by_e, by_p, sigma_as, sigma_ns, args.plot)
@@ -227,11 +303,11 @@ def main():
                    "min_angle_sd_deg": args.min_angle_sd,
                    "static_threshold": args.static_threshold,
                    "rigid_threshold": "rigid_threshold_for_noise(shapes, sigma_n), factor 2"},
-        "sweep_a": [grid[k] for k in grid], "sweep_E": list(by_e.values()),
-        "sweep_P": list(by_p.values()),
+        **sweeps,
         "trends_annotator": found, "trends_annotator_median": typical,
         "trends_given_sets": given,
-        "outcome": outcome, "outcome_held": held,
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list), "outcome_held": held,
         "thesis": "error falls as σa rises and σn falls; falls with E but little above E≈25; "
                   "falls steadily with P",
     })

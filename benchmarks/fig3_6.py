@@ -11,13 +11,16 @@ removed (negative if it added some). Because that share depends on the alignment
 standard PDM is also fitted aligned on the lamp's base (the hybrid's default alignment,
 on its Cartesian landmarks). The thesis: the hybrid's reparameterisation removes 58.5% of the
 deviation and it is most compact up to mode 4; PRPDM improves with degree; the standard PDM
-is least compact. Several training sets (seeds) give a spread.
+is least compact. Several training sets (seeds) give a spread. The outcome lines count
+"removes 58.5%" as held within 0.7-1.3x of it, and "most compact" as capturing at least as
+much as every non-hybrid model at each of modes 1-4.
 
 Usage: python benchmarks/fig3_6.py [--quick] [--json PATH] [--plot PATH] [--measure sd]
 """
 
 from __future__ import annotations
 
+import _claims
 import _common
 import jax
 import jax.numpy as jnp
@@ -53,6 +56,64 @@ def curves_for(key, measure: str, n_show: int) -> tuple[dict, dict]:
     return curves, totals
 
 
+HAND_MADE_NAME = "Hybrid PDM (Fig 3.1 mapping)"
+COMPACTER_NAME = "Hybrid PDM (compacter)"
+THESIS_REMOVED = 58.5  # percent of the deviation removed by the hybrid's reparameterisation
+
+
+def _margin(curves, name, others, modes):
+    """The least, over `modes`, of the mean margin of `name`'s curve over the best of
+    `others` at that mode, with the paired 95% interval over training sets at that mode."""
+    best = None
+    for m in modes:
+        at_m = {o: curves[o][:, m].mean() for o in others}
+        rival = max(at_m, key=at_m.get)
+        diff, lo, hi = _claims.paired_interval(curves[name][:, m], curves[rival][:, m])
+        if best is None or diff < best[0]:
+            best = (diff, lo, hi, m, rival)
+    return best
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Fig 3.6 from the per-training-set curves (`curves`: model ->
+    (sets, modes + 1) cumulative proportions) and totals (`totals`: model -> per-set
+    eigenvalue sums). Each training set is the thesis's size (30 examples), so a --quick run
+    (fewer sets) tests them too, with wider intervals."""
+    curves = {k: np.asarray(v, np.float64) for k, v in results["curves"].items()}
+    totals = {k: np.asarray(v, np.float64) for k, v in results["totals"].items()}
+    n_sets = len(totals["Standard PDM"])
+    over = f"mean over {n_sets} training sets, 95% interval over them"
+    out = []
+    for text, thesis, name, rival in (
+            ("PRPDM improves with degree: cubic captures at least the quadratic's share at "
+             "1-3 modes", "cubic > quadratic", "Cubic PRPDM", "Quadratic PRPDM"),
+            ("quadratic PRPDM captures at least the standard PDM's share at 1-3 modes",
+             "PDM least compact", "Quadratic PRPDM", "Standard PDM")):
+        diff, lo, hi, m, _ = _margin(curves, name, [rival], range(1, 4))
+        out.append(_claims.claim(
+            text, thesis, diff, held=diff >= -1e-9, interval=(lo, hi),
+            note=f"least margin in proportion captured, at mode {m}; {over}"))
+    for ref, label in (("Standard PDM", "standard PDM's"),
+                       ("Standard PDM, base-aligned", "base-aligned standard PDM's")):
+        removed = 100.0 * (1.0 - totals[HAND_MADE_NAME] / totals[ref])
+        m, lo, hi = _claims.mean_interval(removed)
+        out.append(_claims.claim(
+            f"hybrid PDM's reparameterisation (Fig 3.1 mapping) removes about 58.5% of the "
+            f"{label} total variance", f"{THESIS_REMOVED}%", m,
+            held=0.7 * THESIS_REMOVED <= m <= 1.3 * THESIS_REMOVED, interval=(lo, hi),
+            note=f"percent; held within 0.7-1.3x of 58.5%; {over}"))
+    others = [k for k in curves if not k.startswith("Hybrid")]
+    for name, label in ((HAND_MADE_NAME, "Fig 3.1 mapping"), (COMPACTER_NAME,
+                                                               "compacter's mapping")):
+        diff, lo, hi, m, rival = _margin(curves, name, others, range(1, 5))
+        out.append(_claims.claim(
+            f"hybrid PDM ({label}) most compact at 1-4 modes", "most compact up to mode 4",
+            diff, held=diff >= -1e-9, interval=(lo, hi),
+            note=f"least margin over the best non-hybrid model, at mode {m} ({rival}); "
+                 f"{over}"))
+    return out
+
+
 def main():
     p = _common.parser(__doc__.splitlines()[0])
     p.add_argument("--measure", choices=("variance", "sd"), default="variance")
@@ -63,12 +124,13 @@ def main():
     results = [curves_for(k, args.measure, n_show) for k in keys]
     runs = [r[0] for r in results]
     totals = {name: [r[1][name] for r in results] for name in MODELS}
-    mean = {name: np.mean([r[name] for r in runs], axis=0) for name in MODELS}
-    spread = {name: np.std([r[name] for r in runs], axis=0) for name in MODELS}
+    curves = {name: np.asarray([r[name] for r in runs]) for name in MODELS}
+    mean = {name: c.mean(axis=0) for name, c in curves.items()}
+    spread = {name: c.std(axis=0) for name, c in curves.items()}
     pdm_tot = np.asarray(totals["Standard PDM"])
     base_tot = np.asarray(totals["Standard PDM, base-aligned"])
     removed = {}
-    for name in ("Hybrid PDM (Fig 3.1 mapping)", "Hybrid PDM (compacter)"):
+    for name in (HAND_MADE_NAME, COMPACTER_NAME):
         hyb = np.asarray(totals[name])
         removed[name] = {"vs_standard_pdm": float(np.mean(1 - hyb / pdm_tot)),
                          "vs_base_aligned_pdm": float(np.mean(1 - hyb / base_tot))}
@@ -81,25 +143,7 @@ def main():
         print(f"{name}: reparameterisation removes {100 * r['vs_standard_pdm']:.1f}% of the "
               f"standard PDM's total variance, {100 * r['vs_base_aligned_pdm']:.1f}% of the "
               f"base-aligned PDM's")
-    q, c, pdm = mean["Quadratic PRPDM"], mean["Cubic PRPDM"], mean["Standard PDM"]
-    held = bool(np.all(c[1:4] >= q[1:4] - 1e-9) and np.all(q[1:4] >= pdm[1:4] - 1e-9))
-    others = [v for k, v in mean.items() if not k.startswith("Hybrid")]
-
-    def best_modes(curve):
-        return [m for m in range(1, 5) if curve[m] >= max(v[m] for v in others) - 1e-9]
-
-    parts = []
-    for name, short in (("Hybrid PDM (Fig 3.1 mapping)", "hand-made"),
-                        ("Hybrid PDM (compacter)", "compacter")):
-        rem = removed[name]
-        parts.append(f"{short} hybrid removes {100 * rem['vs_standard_pdm']:.0f}% of the "
-                     f"standard PDM's deviation ({100 * rem['vs_base_aligned_pdm']:.0f}% of the "
-                     f"base-aligned PDM's), most compact at modes "
-                     f"{best_modes(mean[name]) or 'none'} of 1-4")
-    outcome = (f"outcome: PRPDM improves with degree and beats the PDM at 1-3 modes: "
-               f"{'held' if held else 'did not hold'}; " + "; ".join(parts)
-               + " (thesis: 58.5% removed, hybrid most compact up to mode 4)")
-    print(outcome)
+    claim_list = _claims.report(claims({"curves": curves, "totals": totals}, args.quick))
     if args.plot:
         from jaxshape.viz import plot_variance_curves
 
@@ -112,7 +156,9 @@ def main():
         "mean": {k: v.tolist() for k, v in mean.items()},
         "sd": {k: v.tolist() for k, v in spread.items()},
         "totals": totals, "removed_by_reparameterisation": removed,
-        "outcome": outcome, "prpdm_outcome_held": held,
+        "curves_per_set": {k: v.tolist() for k, v in curves.items()},
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
         "thesis": "PRPDM improves with degree; standard PDM lowest at every stage; hybrid "
                   "reparameterisation removes 58.5% of the deviation",
     })

@@ -28,6 +28,7 @@ from __future__ import annotations
 import collections
 import sys
 
+import _claims
 import _common
 import numpy as np
 
@@ -109,30 +110,56 @@ def run_annotator(hands, weights, scale):
     }
 
 
-def outcome_of(comp, ann) -> tuple[str, dict]:
-    palm_base = comp["base_set_palm_share"] >= 0.75
+DIGITS = ("index", "middle", "ring", "little")
+#: the JSON's name for each claim's verdict, in the order `claims` gives them
+FLAGS = ("compacter_base_set_is_palm", "annotator_set_per_finger",
+         "annotator_exactly_one_set_per_finger", "annotator_two_thumb_sets",
+         "annotator_pivots_where_expected", "annotator_thumb_pivot_parented_by_pivot")
+
+
+def findings(comp: dict, ann: dict) -> dict:
+    """What the compacter and annotator found, in the terms of the thesis's findings."""
     per = ann["sets_per_finger"]
-    one_each = all(per.get(f, 0) >= 1 for f in ("index", "middle", "ring", "little"))
-    thumb_two = per.get("thumb", 0) >= 2
-    fingers_pivoted = {p["finger"] for p in ann["pivots"] if p.get("near_finger_base")}
-    expected = len(fingers_pivoted) >= 4
-    chain = any(p["parented_by_pivot"] and p["finger"] == "thumb" for p in ann["pivots"])
-    single = all(per.get(f, 0) == 1 for f in ("index", "middle", "ring", "little"))
-    flags = {"compacter_base_set_is_palm": palm_base, "annotator_set_per_finger": one_each,
-             "annotator_exactly_one_set_per_finger": single,
-             "annotator_two_thumb_sets": thumb_two, "annotator_pivots_where_expected": expected,
-             "annotator_thumb_pivot_parented_by_pivot": chain}
-    yes = sum(flags.values())
-    text = (f"outcome: compacter base set {comp['base_set_size']} landmarks, "
-            f"{comp['base_set_palm_share']:.0%} palm ('= palm': {'held' if palm_base else 'not'}); "
-            f"annotator sets per finger {per} (a set for every finger: "
-            f"{'held' if one_each else 'not'}, exactly one: {'held' if single else 'not'}; "
-            f"two for the thumb: "
-            f"{'held' if thumb_two else 'not'}); pivots near the base of "
-            f"{sorted(fingers_pivoted)} ('where expected': {'held' if expected else 'not'}); "
-            f"thumb pivot parented by a pivot: {'held' if chain else 'not'} -- {yes} of "
-            f"{len(flags)} thesis findings held on the IMM hands")
-    return text, flags
+    return {
+        "palm_share": comp["base_set_palm_share"], "sets_per_finger": per,
+        "fingers_with_a_set": sum(per.get(f, 0) >= 1 for f in DIGITS),
+        "fingers_with_one_set": sum(per.get(f, 0) == 1 for f in DIGITS),
+        "thumb_sets": per.get("thumb", 0),
+        "fingers_pivoted": sorted({p["finger"] for p in ann["pivots"]
+                                   if p.get("near_finger_base")}),
+        "thumb_pivot_parented_by_pivot": any(p["parented_by_pivot"] and p["finger"] == "thumb"
+                                             for p in ann["pivots"]),
+    }
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's findings of §3.4.2 from what the compacter (`results["compacter"]`) and
+    the annotator (`results["annotator"]`) found, as `run_compacter` and `run_annotator`
+    report them. --quick changes no size here (the 40 IMM hands either way), so it tests
+    them all."""
+    f = findings(results["compacter"], results["annotator"])
+    per = ", ".join(f"{k} {v}" for k, v in sorted(f["sets_per_finger"].items())) or "none"
+    chain = f["thumb_pivot_parented_by_pivot"]
+    return [
+        _claims.claim("compacter's base set is the palm", "palm", f["palm_share"],
+                      held=f["palm_share"] >= 0.75,
+                      note="share of the base set's landmarks on the palm; held at 0.75 or "
+                           "more"),
+        _claims.claim("annotator finds a rigid set for every finger", "one per finger",
+                      f["fingers_with_a_set"], held=f["fingers_with_a_set"] == len(DIGITS),
+                      note=f"fingers (of 4, thumb apart) with a set; sets per finger: {per}"),
+        _claims.claim("annotator finds exactly one rigid set per finger", "one per finger",
+                      f["fingers_with_one_set"], held=f["fingers_with_one_set"] == len(DIGITS),
+                      note="fingers (of 4, thumb apart) with exactly one set"),
+        _claims.claim("annotator finds two rigid sets for the thumb", "2", f["thumb_sets"],
+                      held=f["thumb_sets"] >= 2, note="sets on the thumb; held at 2 or more"),
+        _claims.claim("annotator's pivots lie where expected", "near each finger's base",
+                      len(f["fingers_pivoted"]), held=len(f["fingers_pivoted"]) >= 4,
+                      note=f"digits (of 5) with a pivot within a finger width of their base: "
+                           f"{', '.join(f['fingers_pivoted']) or 'none'}; held at 4 or more"),
+        _claims.claim("annotator's thumb pivot is parented by another pivot",
+                      "pivot 6 parented by pivot 5", "yes" if chain else "no", held=chain),
+    ]
 
 
 def main():
@@ -174,8 +201,8 @@ def main():
             ["hybrid, annotator (on the N + P augmented landmarks)",
              f"{ann['eigenvalue_sum']:.0f}"]]
     print(_common.table(rows, ["model", "eigenvalue sum (px²)"]))
-    outcome, flags = outcome_of(comp, ann)
-    print(outcome)
+    claim_list = _claims.report(claims({"compacter": comp, "annotator": ann}, args.quick))
+    flags = {k: c["verdict"] == "held" for k, c in zip(FLAGS, claim_list)}
 
     if args.plot:
         plot(hands, weights, c_result, c_model, a_result, a_model, a_mean, args.plot)
@@ -185,7 +212,9 @@ def main():
                    "alignment": "landmark_weights (Cootes et al. 1995)",
                    "thesis_hand_px": THESIS_HAND_PX, "pixel_scale": scale},
         "compacter": comp, "annotator": ann, "flags": flags,
-        "outcome": outcome, "outcome_held": all(flags.values()),
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "outcome_held": all(flags.values()),
         "thesis": "compacter base set = palm (and part of the middle finger); annotator one "
                   "set per finger, two for the thumb, pivots where expected, thumb pivot 6 "
                   "parented by pivot 5",

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import time
 
+import _claims
 import _common
 import jax
 import jax.numpy as jnp
@@ -77,6 +78,133 @@ def evaluate(key, model, test, truth, space, n_samples: int) -> tuple[float, flo
     acc = float(eval.accuracy(model, test).percent)
     spec = float(eval.specificity(key, model, truth, space=space, n_samples=n_samples).error)
     return acc, spec
+
+
+def ratio_interval(num, den, n_boot: int = 2000, seed: int = 0):
+    """The ratio of the means of paired per-set values `num / den` and its 95% percentile
+    bootstrap interval over the sets (None with fewer than two sets)."""
+    num, den = np.asarray(num, np.float64), np.asarray(den, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):   # a zero mean gives inf or NaN
+        ratio = float(num.mean() / den.mean())
+        if num.size < 2:
+            return ratio, None
+        pick = np.random.default_rng(seed).integers(0, num.size, (n_boot, num.size))
+        boots = num[pick].mean(axis=1) / den[pick].mean(axis=1)
+    return ratio, (float(np.quantile(boots, 0.025)), float(np.quantile(boots, 0.975)))
+
+
+def paired(a, b):
+    """The mean of `a - b` over sets and its 95% interval (None with fewer than two sets)."""
+    m, lo, hi = _claims.paired_interval(a, b)
+    return m, ((lo, hi) if np.size(a) > 1 else None)
+
+
+def tradeoff(acc, spec, ks, overlaps) -> dict:
+    """What the thesis says of Fig 4.12, in numbers, from the accuracy and specificity errors
+    `(sets, overlaps, ks)`: the accuracy minimum per overlap, the specificity gain up to and
+    past 30 patches (O = 1.5), and the overlap trade-off averaged over k >= 20."""
+    acc_m, spec_m = np.asarray(acc).mean(0), np.asarray(spec).mean(0)
+    k_arr = np.asarray(ks)
+    minima = {}
+    for i, o in enumerate(overlaps):
+        j = int(np.argmin(acc_m[i]))
+        minima[o] = {"k_min": int(k_arr[j]), "acc_min": float(acc_m[i, j]),
+                     "acc_at_max_k": float(acc_m[i, -1]), "acc_at_min_k": float(acc_m[i, 0]),
+                     "rises_after": bool(j < len(ks) - 1 and acc_m[i, -1] > acc_m[i, j])}
+    # specificity: gain past 30 patches against the gain up to 30 (at O = 1.5)
+    i15 = list(overlaps).index(1.5)
+    j30 = int(np.argmin(np.abs(k_arr - 30)))
+    s15 = spec_m[i15]
+    gain_to_30 = float(s15[0] - s15[j30])
+    gain_past_30 = float(s15[j30] - s15[-1])
+    # overlap trade-off, averaged over k >= 20: O = 1.5 is the knee if going from the smallest
+    # overlap to 1.5 buys more accuracy than going on from 1.5 to the largest, while it costs
+    # less specificity than going on does
+    big = k_arr >= 20
+    acc_o, spec_o = acc_m[:, big].mean(1), spec_m[:, big].mean(1)
+    out = {
+        "minima": minima, "i15": i15, "j30": j30, "big": big,
+        "gain_to_30": gain_to_30, "gain_past_30": gain_past_30,
+        "acc_o": acc_o, "spec_o": spec_o,
+        "acc_gain_to_15": float(acc_o[0] - acc_o[i15]),
+        "acc_gain_past_15": float(acc_o[i15] - acc_o[-1]),
+        "spec_cost_to_15": float(spec_o[i15] - spec_o[0]),
+        "spec_cost_past_15": float(spec_o[-1] - spec_o[i15]),
+    }
+    out["accuracy_minimum_then_rise"] = all(15 <= m["k_min"] <= 50 and m["rises_after"]
+                                            for m in minima.values())
+    out["specificity_falls"] = gain_to_30 > 0
+    out["little_gain_past_30"] = bool(gain_to_30 > 0 and gain_past_30 < 0.25 * gain_to_30)
+    out["more_overlap_more_accurate"] = bool(acc_o[-1] < acc_o[0])
+    out["more_overlap_less_specific"] = bool(spec_o[-1] > spec_o[0])
+    out["overlap_1_5_knee"] = bool(out["acc_gain_to_15"] > out["acc_gain_past_15"]
+                                   and out["spec_cost_to_15"] < out["spec_cost_past_15"])
+    return out
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Fig 4.12 from the errors `(sets, overlaps, ks)` (`accuracy`,
+    percent; `specificity`) at `ks` and `overlaps`, with the criteria of `tradeoff` and the
+    module docstring; intervals are over training sets. A --quick run (two k, one training
+    set) tests none of them."""
+    ks, overlaps = list(results["ks"]), list(results["overlaps"])
+    acc = np.asarray(results["accuracy"], np.float64)
+    spec = np.asarray(results["specificity"], np.float64)
+    t = tradeoff(acc, spec, ks, overlaps)
+    i15, j30, big = t["i15"], t["j30"], t["big"]
+    sets = f"mean over {acc.shape[0]} training set(s)"
+    m15 = t["minima"][1.5]
+    at = ", ".join(f"O={o}: k={m['k_min']}" for o, m in t["minima"].items())
+    out = [_claims.claim(
+        "HPDM accuracy error falls to a minimum near 30 patches, then rises", "k ≈ 30",
+        m15["k_min"], held=t["accuracy_minimum_then_rise"], tested=not quick,
+        note=f"k at the minimum for O = 1.5; held if for every overlap the minimum is at "
+             f"k = 15-50 and the error at k = {ks[-1]} is above it ({at})")]
+    gain, iv = paired(spec[:, i15, 0], spec[:, i15, j30])
+    out.append(_claims.claim(
+        "HPDM specificity error falls with the number of patches", "falls", gain,
+        held=t["specificity_falls"], interval=iv, tested=not quick,
+        note=f"O = 1.5, fall from k = {ks[0]} to k = {ks[j30]}; {sets}"))
+    share, iv = ratio_interval(spec[:, i15, j30] - spec[:, i15, -1],
+                               spec[:, i15, 0] - spec[:, i15, j30])
+    if j30 == len(ks) - 1:   # no k past 30
+        share, iv = float("nan"), None
+    out.append(_claims.claim(
+        "little gain in HPDM specificity past 30 patches", "little past 30", share,
+        held=t["little_gain_past_30"], interval=iv, tested=not quick,
+        note=f"O = 1.5, the fall from k = {ks[j30]} to {ks[-1]} as a share of the fall from "
+             f"k = {ks[0]} to {ks[j30]}; held under 0.25; {sets}"))
+    acc_o, spec_o = acc[:, :, big].mean(2), spec[:, :, big].mean(2)   # (sets, overlaps)
+    o_lo, o_hi = overlaps[0], overlaps[-1]
+    gain, iv = paired(acc_o[:, 0], acc_o[:, -1])
+    out.append(_claims.claim(
+        "more overlap gives a more accurate HPDM", "more accurate", gain,
+        held=t["more_overlap_more_accurate"], interval=iv, tested=not quick,
+        note=f"accuracy error (percent) at O = {o_lo} less that at O = {o_hi}, means over "
+             f"k >= 20; {sets}"))
+    cost, iv = paired(spec_o[:, -1], spec_o[:, 0])
+    out.append(_claims.claim(
+        "more overlap gives a less specific HPDM", "less specific", cost,
+        held=t["more_overlap_less_specific"], interval=iv, tested=not quick,
+        note=f"specificity error at O = {o_hi} less that at O = {o_lo}, means over k >= 20; "
+             f"{sets}"))
+    # the knee: (to 1.5) - (past 1.5) accuracy gain, (past 1.5) - (to 1.5) specificity cost
+    knee_acc = (acc_o[:, 0] - acc_o[:, i15]) - (acc_o[:, i15] - acc_o[:, -1])
+    knee_spec = (spec_o[:, -1] - spec_o[:, i15]) - (spec_o[:, i15] - spec_o[:, 0])
+    out.append(_claims.claim(
+        "overlap 1.5 is the best trade-off: it buys more accuracy than larger overlaps add",
+        "O = 1.5", float(knee_acc.mean()), held=t["acc_gain_to_15"] > t["acc_gain_past_15"],
+        interval=paired(knee_acc, np.zeros_like(knee_acc))[1], tested=not quick,
+        note=f"accuracy gain (percent) from O = {o_lo} to 1.5 less the gain from 1.5 to "
+             f"{o_hi}, means over k >= 20; held above 0; {sets}"))
+    out.append(_claims.claim(
+        "overlap 1.5 is the best trade-off: it costs less specificity than larger overlaps "
+        "do", "O = 1.5", float(knee_spec.mean()),
+        held=t["spec_cost_to_15"] < t["spec_cost_past_15"],
+        interval=paired(knee_spec, np.zeros_like(knee_spec))[1], tested=not quick,
+        note=f"specificity cost from 1.5 to O = {o_hi} less the cost from {o_lo} to 1.5, "
+             f"means over k >= 20; held above 0; {sets}"))
+    return out
 
 
 def main():
@@ -130,66 +258,21 @@ def main():
     print(f"specificity floor (fresh valid shapes vs the same ground truth): {floor:.3f}; "
           f"run time {run_s:.0f} s")
 
-    # where the accuracy minimum is, and whether it rises after it
-    k_arr = np.asarray(ks)
-    minima = {}
-    for i, o in enumerate(overlaps):
-        j = int(np.argmin(acc_m[i]))
-        minima[o] = {"k_min": int(k_arr[j]), "acc_min": float(acc_m[i, j]),
-                     "acc_at_max_k": float(acc_m[i, -1]), "acc_at_min_k": float(acc_m[i, 0]),
-                     "rises_after": bool(j < len(ks) - 1 and acc_m[i, -1] > acc_m[i, j])}
+    t = tradeoff(acc, spec, ks, overlaps)
+    minima = t["minima"]
     rows = [[f"O={o}", m["k_min"], f"{m['acc_min']:.3f}", f"{m['acc_at_min_k']:.3f}",
              f"{m['acc_at_max_k']:.3f}"] for o, m in minima.items()]
     print(_common.table(rows, ["overlap", "k at accuracy minimum", "min D̂ %",
                                f"D̂ % at k={ks[0]}", f"D̂ % at k={ks[-1]}"]))
-
-    # specificity: gain past 30 patches against the gain up to 30 (at O = 1.5)
-    i15 = overlaps.index(1.5)
-    j30 = int(np.argmin(np.abs(k_arr - 30)))
-    s15 = spec_m[i15]
-    gain_to_30 = float(s15[0] - s15[j30])
-    gain_past_30 = float(s15[j30] - s15[-1])
-    spec_falls = bool(gain_to_30 > 0)
-    little_past = bool(spec_falls and gain_past_30 < 0.25 * gain_to_30)
-
-    # overlap trade-off, averaged over k >= 20: O = 1.5 is the knee if going from the smallest
-    # overlap to 1.5 buys more accuracy than going on from 1.5 to the largest, while it costs
-    # less specificity than going on does
-    big = k_arr >= 20
-    acc_o = acc_m[:, big].mean(1)
-    spec_o = spec_m[:, big].mean(1)
-    acc_gain_to_15 = float(acc_o[0] - acc_o[i15])
-    acc_gain_past_15 = float(acc_o[i15] - acc_o[-1])
-    spec_cost_to_15 = float(spec_o[i15] - spec_o[0])
-    spec_cost_past_15 = float(spec_o[-1] - spec_o[i15])
-    knee = bool(acc_gain_to_15 > acc_gain_past_15 and spec_cost_to_15 < spec_cost_past_15)
-    more_overlap_more_accurate = bool(acc_o[-1] < acc_o[0])
-    more_overlap_less_specific = bool(spec_o[-1] > spec_o[0])
-    rows = [[f"O={o}", f"{acc_o[i]:.3f}", f"{spec_o[i]:.3f}"] for i, o in enumerate(overlaps)]
+    rows = [[f"O={o}", f"{t['acc_o'][i]:.3f}", f"{t['spec_o'][i]:.3f}"]
+            for i, o in enumerate(overlaps)]
     print("overlap trade-off, means over k >= 20")
     print(_common.table(rows, ["overlap", "mean D̂ %", "mean specificity"]))
-    print(f"O={overlaps[0]} -> 1.5: accuracy gain {acc_gain_to_15:+.3f} %, specificity cost "
-          f"{spec_cost_to_15:+.3f}; 1.5 -> O={overlaps[-1]}: accuracy gain "
-          f"{acc_gain_past_15:+.3f} %, specificity cost {spec_cost_past_15:+.3f}")
-
-    m15 = minima[1.5]
-    acc_held = all(15 <= m["k_min"] <= 50 and m["rises_after"] for m in minima.values())
-    outcome = (
-        f"outcome: accuracy minimum at k={', '.join(str(m['k_min']) for m in minima.values())} "
-        f"for O={', '.join(str(o) for o in overlaps)} (O=1.5: {m15['acc_min']:.2f}% at "
-        f"k={m15['k_min']}, {m15['acc_at_max_k']:.2f}% at k={ks[-1]}); 'minimum near 30 then "
-        f"rises' {'held' if acc_held else 'did not hold'}; specificity (O=1.5) "
-        f"{s15[0]:.1f} at k={ks[0]} -> {s15[j30]:.1f} at k={ks[j30]} -> {s15[-1]:.1f} at "
-        f"k={ks[-1]}: falls with k {'held' if spec_falls else 'did not hold'}, little gain past "
-        f"30 {'held' if little_past else 'did not hold'} (gain past 30 is "
-        f"{100 * gain_past_30 / gain_to_30 if gain_to_30 else float('nan'):.0f}% of the gain "
-        f"up to 30; counted as little under 25%); more overlap: more accurate "
-        f"{'held' if more_overlap_more_accurate else 'did not hold'}, less specific "
-        f"{'held' if more_overlap_less_specific else 'did not hold'}; O=1.5 the knee of the "
-        f"trade-off {'held' if knee else 'did not hold'} (accuracy gain {acc_gain_to_15:+.2f} "
-        f"to 1.5 vs {acc_gain_past_15:+.2f} past it, specificity cost {spec_cost_to_15:+.1f} vs "
-        f"{spec_cost_past_15:+.1f})")
-    print(outcome)
+    print(f"O={overlaps[0]} -> 1.5: accuracy gain {t['acc_gain_to_15']:+.3f} %, specificity "
+          f"cost {t['spec_cost_to_15']:+.3f}; 1.5 -> O={overlaps[-1]}: accuracy gain "
+          f"{t['acc_gain_past_15']:+.3f} %, specificity cost {t['spec_cost_past_15']:+.3f}")
+    claim_list = _claims.report(claims(
+        {"ks": ks, "overlaps": overlaps, "accuracy": acc, "specificity": spec}, args.quick))
 
     if args.plot:
         import matplotlib
@@ -227,21 +310,21 @@ def main():
         "specificity": {"mean": spec_m.tolist(), "sd": spec_sd.tolist(), "all": spec.tolist()},
         "specificity_floor": floor, "specificity_floor_per_set": floors,
         "accuracy_minimum": {str(o): m for o, m in minima.items()},
-        "specificity_gain_to_30": gain_to_30, "specificity_gain_past_30": gain_past_30,
-        "overlap_tradeoff": {"mean_accuracy_k_ge_20": acc_o.tolist(),
-                             "mean_specificity_k_ge_20": spec_o.tolist(),
-                             "accuracy_gain_to_1_5": acc_gain_to_15,
-                             "accuracy_gain_past_1_5": acc_gain_past_15,
-                             "specificity_cost_to_1_5": spec_cost_to_15,
-                             "specificity_cost_past_1_5": spec_cost_past_15},
+        "specificity_gain_to_30": t["gain_to_30"],
+        "specificity_gain_past_30": t["gain_past_30"],
+        "overlap_tradeoff": {"mean_accuracy_k_ge_20": t["acc_o"].tolist(),
+                             "mean_specificity_k_ge_20": t["spec_o"].tolist(),
+                             "accuracy_gain_to_1_5": t["acc_gain_to_15"],
+                             "accuracy_gain_past_1_5": t["acc_gain_past_15"],
+                             "specificity_cost_to_1_5": t["spec_cost_to_15"],
+                             "specificity_cost_past_1_5": t["spec_cost_past_15"]},
         "patch_dims_histogram_first_set": dims,
         "run_s": run_s,
-        "outcome": outcome,
-        "held": {"accuracy_minimum_then_rise": acc_held, "specificity_falls": spec_falls,
-                 "little_gain_past_30": little_past,
-                 "more_overlap_more_accurate": more_overlap_more_accurate,
-                 "more_overlap_less_specific": more_overlap_less_specific,
-                 "overlap_1_5_knee": knee},
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "held": {k: bool(t[k]) for k in ("accuracy_minimum_then_rise", "specificity_falls",
+                                         "little_gain_past_30", "more_overlap_more_accurate",
+                                         "more_overlap_less_specific", "overlap_1_5_knee")},
         "thesis": "accuracy error falls to a minimum near 30 patches then rises; specificity "
                   "error falls with k, little gain past 30; O = 1.5 the best trade-off",
     })

@@ -34,10 +34,19 @@ from __future__ import annotations
 
 import time
 
+import _claims
 import _common
 import jax
 import numpy as np
-from fig4_12 import GLOBAL_VARIANCE, KS, evaluate, reference_sets, sizes, specificity_floor
+from fig4_12 import (
+    GLOBAL_VARIANCE,
+    KS,
+    evaluate,
+    ratio_interval,
+    reference_sets,
+    sizes,
+    specificity_floor,
+)
 
 from jaxshape import data, models
 
@@ -60,6 +69,101 @@ def per_k_models(key, train, k: int) -> dict:
                                                   variance=GLOBAL_VARIANCE, patch_learner="gmm"),
         "constraint surface": cs,
     }
+
+
+CS = "constraint surface"
+PDM_NAME, NEAREST = FIXED
+
+
+def findings(results: dict) -> dict:
+    """The numbers the thesis's claims of Fig 4.13 are about, from the errors per model
+    (`accuracy`, percent, and `specificity`: model -> (sets, len(ks)), or (sets, 1) for the
+    models that do not depend on k), and whether each criterion is met."""
+    ks = np.asarray(results["ks"])
+    acc = {m: np.asarray(v, np.float64) for m, v in results["accuracy"].items()}
+    spec = {m: np.asarray(v, np.float64) for m, v in results["specificity"].items()}
+    j20 = int(np.argmin(np.abs(ks - 20)))
+    past30 = ks >= 30
+    nn_acc = float(acc[NEAREST].mean())
+    summary = {}
+    for name in (m for m in PER_K if m in acc):
+        a = acc[name].mean(0)
+        summary[name] = {
+            "max_accuracy_k_ge_30": float(a[past30].max()) if past30.any() else float("nan"),
+            "beats_nearest_example_at_k": [int(k) for k, v in zip(ks, a) if v < nn_acc],
+            "specificity_k20": float(spec[name].mean(0)[j20]),
+        }
+    hp, cs = summary[THESIS], summary[CS]
+    ratio_cs = hp["specificity_k20"] / cs["specificity_k20"]
+    ratio_pdm = hp["specificity_k20"] / float(spec[PDM_NAME].mean())
+    held = {
+        "specificity_ratios": bool(0.35 <= ratio_cs <= 0.65 and 0.15 <= ratio_pdm <= 0.35),
+        "linear_pdm_accuracy_zero": bool(acc[PDM_NAME].mean() < 0.1),
+        "under_1_percent_past_30": bool(hp["max_accuracy_k_ge_30"] < 1.0
+                                        and cs["max_accuracy_k_ge_30"] < 1.0),
+        "both_beat_nearest_example": bool(len(hp["beats_nearest_example_at_k"]) == len(ks)
+                                          and len(cs["beats_nearest_example_at_k"]) == len(ks)),
+    }
+    return {"summary": summary, "j20": j20, "ratio_cs": ratio_cs, "ratio_pdm": ratio_pdm,
+            "held": held}
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Fig 4.13 from the errors per model at `ks` (as `findings` takes
+    them), with the criteria of the module docstring; intervals are over training sets. A
+    --quick run (300 training shapes, one set, k = 20 and 30, a smaller ground truth and
+    fewer random points) tests only the linear PDM's accuracy, which depends on none of
+    these."""
+    ks = list(results["ks"])
+    acc = {m: np.asarray(v, np.float64) for m, v in results["accuracy"].items()}
+    spec = {m: np.asarray(v, np.float64) for m, v in results["specificity"].items()}
+    f = findings(results)
+    j20, n_sets = f["j20"], acc[PDM_NAME].shape[0]
+    sets = f"mean over {n_sets} training set(s)"
+
+    def interval(values):
+        _, lo, hi = _claims.mean_interval(values)
+        return (lo, hi) if np.size(values) > 1 else None
+
+    out = [_claims.claim(
+        "linear PDM accuracy error is zero", "0%", float(acc[PDM_NAME].mean()),
+        held=f["held"]["linear_pdm_accuracy_zero"], interval=interval(acc[PDM_NAME][:, 0]),
+        note=f"percent; held under 0.1% (its ±3 s.d. limit clips a few valid shapes); {sets}"
+             + ("; tested at --quick size: a linear model's coverage needs neither more "
+                "shapes nor other k" if quick else ""))]
+    past30 = [j for j, k in enumerate(ks) if k >= 30]
+    for name, label in ((THESIS, "HPDM"), (CS, "constraint surface")):
+        a = acc[name]
+        j = max(past30, key=lambda j, a=a: a[:, j].mean()) if past30 else None
+        worst = float(a[:, j].mean()) if j is not None else float("nan")
+        out.append(_claims.claim(
+            f"{label} accuracy error under 1% past 30 patches", "< 1%", worst,
+            held=worst < 1.0, interval=interval(a[:, j]) if j is not None else None,
+            tested=not quick,
+            note=f"percent, the largest for k >= 30 (at k = {ks[j] if j is not None else '-'}); "
+                 f"{sets}"))
+    nearest = acc[NEAREST][:, 0]
+    for name, label in ((THESIS, "HPDM"), (CS, "constraint surface")):
+        a = acc[name]
+        j = max(range(len(ks)), key=lambda j, a=a: a[:, j].mean())
+        d, lo, hi = _claims.paired_interval(a[:, j], nearest)
+        out.append(_claims.claim(
+            f"{label} beats the nearest training example's accuracy at every k",
+            "beats it", d, held=d < 0, interval=(lo, hi) if n_sets > 1 else None,
+            tested=not quick,
+            note=f"percent, its worst accuracy error (k = {ks[j]}) less the nearest "
+                 f"example's; {sets}"))
+    h20 = spec[THESIS][:, j20]
+    for rival, label, thesis, lo, hi in ((CS, "the constraint surface's", "~0.5x", 0.35, 0.65),
+                                         (PDM_NAME, "the linear PDM's", "~0.25x", 0.15, 0.35)):
+        other = spec[rival][:, j20 if rival in PER_K else 0]
+        ratio, iv = ratio_interval(h20, other)
+        out.append(_claims.claim(
+            f"HPDM specificity error at k=20 about {'half' if rival == CS else 'a quarter of'} "
+            f"{label}", thesis, ratio, held=lo <= ratio <= hi, interval=iv, tested=not quick,
+            note=f"k = {ks[j20]}; held for {lo}-{hi}; ratio of the means over {n_sets} "
+                 f"training set(s)"))
+    return out
 
 
 def main():
@@ -120,46 +224,18 @@ def main():
     print(f"specificity floor (fresh valid shapes vs the same ground truth): {floor:.3f}; "
           f"run time {run_s:.0f} s")
 
-    k_arr = np.asarray(ks)
-    j20 = int(np.argmin(np.abs(k_arr - 20)))
-    h20 = float(spec_m[THESIS][j20])
-    ratio_cs = h20 / float(spec_m["constraint surface"][j20])
-    ratio_pdm = h20 / float(spec_m["linear PDM"][0])
-    past30 = k_arr >= 30
-    nn_acc = float(acc_m["nearest training example"][0])
-    pdm_acc = float(acc_m["linear PDM"][0])
-    summary = {}
-    for name in PER_K:
-        a = acc_m[name]
-        summary[name] = {
-            "max_accuracy_k_ge_30": float(a[past30].max()) if past30.any() else float("nan"),
-            "beats_nearest_example_at_k": [int(k) for k, v in zip(ks, a) if v < nn_acc],
-            "specificity_k20": float(spec_m[name][j20]),
-        }
+    f = findings({"ks": ks, "accuracy": acc, "specificity": spec})
+    summary = f["summary"]
     rows = [[m, f"{v['max_accuracy_k_ge_30']:.3f}", f"{v['specificity_k20']:.2f}",
              ",".join(map(str, v["beats_nearest_example_at_k"])) or "none"]
             for m, v in summary.items()]
-    print(_common.table(rows, ["model", "max D̂ % for k >= 30", f"specificity at k={ks[j20]}",
+    print(_common.table(rows, ["model", "max D̂ % for k >= 30",
+                               f"specificity at k={ks[f['j20']]}",
                                "k where D̂ < nearest example's"]))
-    print(f"HPDM specificity at k={ks[j20]}: {ratio_cs:.2f}x constraint surface, "
-          f"{ratio_pdm:.2f}x linear PDM")
-
-    hp, cs = summary[THESIS], summary["constraint surface"]
-    under_1 = bool(hp["max_accuracy_k_ge_30"] < 1.0 and cs["max_accuracy_k_ge_30"] < 1.0)
-    beat = bool(len(hp["beats_nearest_example_at_k"]) == len(ks)
-                and len(cs["beats_nearest_example_at_k"]) == len(ks))
-    ratios_held = bool(0.35 <= ratio_cs <= 0.65 and 0.15 <= ratio_pdm <= 0.35)
-    pdm_zero = bool(pdm_acc < 0.1)
-    outcome = (
-        f"outcome: HPDM specificity at k={ks[j20]} is {ratio_cs:.2f}x constraint surface, "
-        f"{ratio_pdm:.2f}x linear PDM (thesis: ~0.5x, ~0.25x; "
-        f"{'held' if ratios_held else 'did not hold'}); linear PDM accuracy error "
-        f"{pdm_acc:.3f}% ({'held' if pdm_zero else 'did not hold'}: thesis 0); max accuracy "
-        f"error for k >= 30: HPDM {hp['max_accuracy_k_ge_30']:.2f}%, constraint surface "
-        f"{cs['max_accuracy_k_ge_30']:.2f}% ({'held' if under_1 else 'did not hold'}: thesis "
-        f"< 1%); both beat the nearest example ({nn_acc:.2f}%) at every k: "
-        f"{'held' if beat else 'did not hold'}")
-    print(outcome)
+    print(f"HPDM specificity at k={ks[f['j20']]}: {f['ratio_cs']:.2f}x constraint surface, "
+          f"{f['ratio_pdm']:.2f}x linear PDM")
+    claim_list = _claims.report(claims({"ks": ks, "accuracy": acc, "specificity": spec},
+                                       args.quick))
 
     if args.plot:
         import matplotlib
@@ -203,12 +279,12 @@ def main():
         "constraint_surface_patch_dims_first_set": {str(k): v for k, v in cs_dims.items()},
         "specificity_floor": floor,
         "summary": summary,
-        "ratio_hpdm_to_constraint_surface_k20": ratio_cs,
-        "ratio_hpdm_to_linear_pdm_k20": ratio_pdm,
+        "ratio_hpdm_to_constraint_surface_k20": f["ratio_cs"],
+        "ratio_hpdm_to_linear_pdm_k20": f["ratio_pdm"],
         "run_s": run_s,
-        "outcome": outcome,
-        "held": {"specificity_ratios": ratios_held, "linear_pdm_accuracy_zero": pdm_zero,
-                 "under_1_percent_past_30": under_1, "both_beat_nearest_example": beat},
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "held": f["held"],
         "thesis": "linear PDM accuracy 0; HPDM and CS < 1% past 30 patches; both beat nearest "
                   "example; at k=20 HPDM specificity ~1/2 of CS, ~1/4 of linear PDM",
     })

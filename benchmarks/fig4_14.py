@@ -22,16 +22,68 @@ from __future__ import annotations
 
 import time
 
+import _claims
 import _common
 import jax
 import numpy as np
-from fig4_12 import GLOBAL_VARIANCE, evaluate, reference_sets, sizes
+from fig4_12 import GLOBAL_VARIANCE, evaluate, paired, ratio_interval, reference_sets, sizes
 
 from jaxshape import data, models
 
 ES = (25, 50, 100, 150, 200, 300, 500)
 K = 20
 OVERLAP = 1.5
+
+
+def findings(results: dict) -> dict:
+    """The numbers the thesis's claims of Fig 4.14 are about, from the accuracy errors
+    `(sets, len(es))` (percent) at training-set sizes `es`, and whether each criterion
+    (module docstring) is met."""
+    es = np.asarray(results["es"])
+    acc_m = np.asarray(results["accuracy"], np.float64).mean(0)
+    j100 = int(np.argmin(np.abs(es - 100)))
+    gain_to_100 = float(acc_m[0] - acc_m[j100])
+    gain_past_100 = float(acc_m[j100] - acc_m[-1])
+    big = es >= 200
+    held = {"improves_with_E": bool(acc_m[-1] < acc_m[0]),
+            "levels_near_100": bool(gain_to_100 > 0 and gain_past_100 < 0.25 * gain_to_100),
+            "under_1_percent_from_200": bool(big.any() and np.all(acc_m[big] < 1.0))}
+    return {"j100": j100, "gain_to_100": gain_to_100, "gain_past_100": gain_past_100,
+            "n_drops": int(np.sum(np.diff(acc_m) < 0)), "held": held}
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Fig 4.14 from the accuracy errors `(sets, len(es))` (percent) at
+    the training-set sizes `es`; intervals are over the nested training sets. A --quick run
+    (E = 25, 100, 200 and one set) tests none of them."""
+    es = list(results["es"])
+    acc = np.asarray(results["accuracy"], np.float64)
+    f = findings(results)
+    j100, n_sets = f["j100"], acc.shape[0]
+    sets = f"mean over {n_sets} nested training set(s)"
+    d, iv = paired(acc[:, -1], acc[:, 0])
+    out = [_claims.claim(
+        "HPDM accuracy improves with the number of training examples E", "improves", d,
+        held=f["held"]["improves_with_E"], interval=iv, tested=not quick,
+        note=f"accuracy error (percent) at E = {es[-1]} less that at E = {es[0]}; {sets}")]
+    share, iv = ratio_interval(acc[:, j100] - acc[:, -1], acc[:, 0] - acc[:, j100])
+    out.append(_claims.claim(
+        "HPDM accuracy levels out near E = 100", "levels out near 100", share,
+        held=f["held"]["levels_near_100"], interval=iv, tested=not quick,
+        note=f"the fall from E = {es[j100]} to {es[-1]} as a share of the fall from "
+             f"E = {es[0]} to {es[j100]}; held under 0.25; {sets}"))
+    big = [j for j, e in enumerate(es) if e >= 200]
+    j = max(big, key=lambda j: acc[:, j].mean()) if big else None
+    worst = float(acc[:, j].mean()) if j is not None else float("nan")
+    iv = None
+    if j is not None and n_sets > 1:
+        iv = _claims.mean_interval(acc[:, j])[1:]
+    out.append(_claims.claim(
+        "HPDM accuracy error below 1% by E = 200", "< 1%", worst,
+        held=f["held"]["under_1_percent_from_200"], interval=iv, tested=not quick,
+        note=f"percent, the largest for E >= 200 (at E = {es[j] if j is not None else '-'}); "
+             f"{sets}"))
+    return out
 
 
 def main():
@@ -69,25 +121,10 @@ def main():
     print(_common.table(rows, ["E", "accuracy error D̂ %", "specificity error"]))
     print(f"run time {run_s:.0f} s")
 
-    e_arr = np.asarray(es)
-    j100 = int(np.argmin(np.abs(e_arr - 100)))
-    gain_to_100 = float(acc_m[0] - acc_m[j100])
-    gain_past_100 = float(acc_m[j100] - acc_m[-1])
-    improves = bool(acc_m[-1] < acc_m[0])
-    n_drops = int(np.sum(np.diff(acc_m) < 0))
-    levels = bool(gain_to_100 > 0 and gain_past_100 < 0.25 * gain_to_100)
-    big = e_arr >= 200
-    under_1 = bool(big.any() and np.all(acc_m[big] < 1.0))
-    outcome = (
-        f"outcome: accuracy error {acc_m[0]:.2f}% at E={es[0]} -> {acc_m[j100]:.2f}% at "
-        f"E={es[j100]} -> {acc_m[-1]:.2f}% at E={es[-1]} (falls at {n_drops} of {len(es) - 1} "
-        f"steps): improves with E {'held' if improves else 'did not hold'}; levels out near "
-        f"E=100 {'held' if levels else 'did not hold'} (gain past 100 is "
-        f"{100 * gain_past_100 / gain_to_100 if gain_to_100 else float('nan'):.0f}% of the gain "
-        f"up to 100); below 1% for E >= 200 {'held' if under_1 else 'did not hold'} (max "
-        f"{float(acc_m[big].max()) if big.any() else float('nan'):.2f}%); specificity error "
-        f"{spec_m[0]:.1f} at E={es[0]}, {spec_m[-1]:.1f} at E={es[-1]}")
-    print(outcome)
+    f = findings({"es": es, "accuracy": acc})
+    print(f"accuracy error falls at {f['n_drops']} of {len(es) - 1} steps of E; specificity "
+          f"error {spec_m[0]:.1f} at E={es[0]}, {spec_m[-1]:.1f} at E={es[-1]}")
+    claim_list = _claims.report(claims({"es": es, "accuracy": acc}, args.quick))
 
     if args.plot:
         import matplotlib
@@ -122,11 +159,11 @@ def main():
                    "data": "synthetic lamp49 (thesis: synthetic lamp, outline not given)"},
         "accuracy_percent": {"mean": acc_m.tolist(), "sd": acc_sd.tolist(), "all": acc.tolist()},
         "specificity": {"mean": spec_m.tolist(), "sd": spec_sd.tolist(), "all": spec.tolist()},
-        "accuracy_gain_to_100": gain_to_100, "accuracy_gain_past_100": gain_past_100,
+        "accuracy_gain_to_100": f["gain_to_100"], "accuracy_gain_past_100": f["gain_past_100"],
         "run_s": run_s,
-        "outcome": outcome,
-        "held": {"improves_with_E": improves, "levels_near_100": levels,
-                 "under_1_percent_from_200": under_1},
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "held": f["held"],
         "thesis": "accuracy improves with E, levels out near E=100, below 1% by E=200",
     })
 

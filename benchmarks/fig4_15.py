@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import time
 
+import _claims
 import _common
 import jax
 import jax.numpy as jnp
@@ -129,6 +130,74 @@ def model_set(key, kind: str, train, k: int, cutoffs) -> dict:
     return fitted
 
 
+CS_MAIN = f"constraint surface, cut-off {CS_CUTOFF}"
+HP_MAIN = f"HPDM, local variance {HPDM_LOCAL_VARIANCE}"
+
+
+def keeps_thickness(r: dict, ref: float) -> bool:
+    """Thickness at least half the training points' `ref`, and outside p90 at most T/2."""
+    return r["thickness"] >= 0.5 * ref and r["outside_p90"] <= THICKNESS / 2
+
+
+def findings(scores: dict) -> dict:
+    """Whether each of the thesis's criteria (module docstring) is met, from `scores`
+    (case -> points -> `scores(...)`, as `main` builds them)."""
+    ref = {c: scores[c]["training points"]["thickness"] for c in scores}
+    cs = {c: scores[c][CS_MAIN] for c in scores}
+    hp = {c: scores[c][HP_MAIN] for c in scores}
+    half_t = THICKNESS / 2
+    held = {"cs_too_thin_10": bool(cs["circle-10"]["thickness"] < 0.5 * ref["circle-10"]),
+            "cs_under_constrains_15": bool(cs["circle-15"]["outside_p90"] > half_t),
+            "cs_extends_u_ends": bool(cs["U-15"]["beyond_ends_p99"] > half_t),
+            "hpdm_keeps_thickness": all(keeps_thickness(hp[c], ref[c]) for c in scores),
+            "hpdm_keeps_ends": bool(hp["U-15"]["beyond_ends_p99"] <= half_t)}
+    return {"ref": ref, "cs": cs, "hp": hp, "held": held}
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Fig 4.15 from the constrained test points' scores
+    (`results["scores"]`: case -> points -> `scores(...)`), for the constraint surface at
+    cut-off CS_CUTOFF and the HPDM at local variance HPDM_LOCAL_VARIANCE, with the criteria of
+    the module docstring. The --quick run's 300 training and test points (500 at full size)
+    fill the same bands with the same patches: it tests them too."""
+    f = findings(results["scores"])
+    ref, cs, hp, held = f["ref"], f["cs"], f["hp"], f["held"]
+    half_t = THICKNESS / 2
+    size = "; --quick: 300 points" if quick else ""
+    ratio = {c: hp[c]["thickness"] / ref[c] for c in hp}
+    thinnest = min(ratio, key=ratio.get)
+    widest = max(hp, key=lambda c: hp[c]["outside_p90"])
+    return [
+        _claims.claim(
+            "constraint surface makes the circle too thin at 10 patches", "too thin",
+            cs["circle-10"]["thickness"] / ref["circle-10"], held=held["cs_too_thin_10"],
+            note=f"its thickness / the training points'; held under 0.5; cut-off {CS_CUTOFF}"
+                 + size),
+        _claims.claim(
+            "constraint surface under-constrains the circle at 15 patches", "under-constrains",
+            cs["circle-15"]["outside_p90"], held=held["cs_under_constrains_15"],
+            note=f"90th percentile of the distance outside the band; held over T/2 = {half_t:g}"
+                 + size),
+        _claims.claim(
+            "constraint surface extends the U's ends", "extends them",
+            cs["U-15"]["beyond_ends_p99"], held=held["cs_extends_u_ends"],
+            note=f"99th percentile of the distance past the arms' ends; held over T/2 = "
+                 f"{half_t:g}" + size),
+        _claims.claim(
+            "HPDM keeps the thickness", "keeps it", ratio[thinnest],
+            held=held["hpdm_keeps_thickness"],
+            note=f"least thickness / the training points' over the three cases ({thinnest}); "
+                 f"held if at least 0.5 in every case and the 90th percentile outside the band "
+                 f"at most T/2 (largest {hp[widest]['outside_p90']:.3f}, {widest}); local "
+                 f"variance {HPDM_LOCAL_VARIANCE}" + size),
+        _claims.claim(
+            "HPDM keeps the U's ends", "keeps them", hp["U-15"]["beyond_ends_p99"],
+            held=held["hpdm_keeps_ends"],
+            note=f"99th percentile of the distance past the arms' ends; held at most T/2 = "
+                 f"{half_t:g}" + size),
+    ]
+
+
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
     n_train, n_test = (300, 300) if args.quick else (500, 500)
@@ -139,8 +208,6 @@ def main():
             "U": data.thick_u(k_u, n_train, n_test, RADIUS, THICKNESS, ARM)}
     t_start = time.perf_counter()
     results, constrained, dims = {}, {}, {}
-    cs_main = f"constraint surface, cut-off {CS_CUTOFF}"
-    hp_main = f"HPDM, local variance {HPDM_LOCAL_VARIANCE}"
     for kind, k in CASES:
         case = f"{kind}-{k}"
         ps = sets[kind]
@@ -151,7 +218,7 @@ def main():
             pts = constrain_points(model, ps.test)
             results[case][name] = scores(kind, pts)
             dims[case][name] = np.bincount(np.asarray(model.patches.dims), minlength=3)[1:].tolist()
-            if name in (cs_main, hp_main):
+            if name in (CS_MAIN, HP_MAIN):
                 constrained[(case, name)] = np.asarray(pts)
     run_s = time.perf_counter() - t_start
 
@@ -170,47 +237,20 @@ def main():
         print(_common.table(rows, header))
     print(f"run time {run_s:.1f} s")
 
-    ref = {c: results[c]["training points"]["thickness"] for c in results}
-    cs = {c: results[c][cs_main] for c in results}
-    hp = {c: results[c][hp_main] for c in results}
-    half_t = THICKNESS / 2
-    cs_thin_10 = cs["circle-10"]["thickness"] < 0.5 * ref["circle-10"]
-    cs_under_15 = cs["circle-15"]["outside_p90"] > half_t
-    cs_extends = cs["U-15"]["beyond_ends_p99"] > half_t
-
-    def keeps_thickness(r, case):
-        return r["thickness"] >= 0.5 * ref[case] and r["outside_p90"] <= half_t
-
-    hp_keeps = all(keeps_thickness(hp[c], c) for c in results)
-    hp_ends = hp["U-15"]["beyond_ends_p99"] <= half_t
-    # does any cut-off give the constraint surface both the thickness and the ends?
+    f = findings(results)
     cs_any = {c: bool(all(keeps_thickness(results[case][f"constraint surface, cut-off {c}"],
-                                          case) for case in results)
+                                          f["ref"][case]) for case in results)
                       and results["U-15"][f"constraint surface, cut-off {c}"]["beyond_ends_p99"]
-                      <= half_t) for c in cutoffs}
+                      <= THICKNESS / 2) for c in cutoffs}
     no_cutoff_works = not any(cs_any.values())
     d10 = results["circle-10"]
     default = "constraint surface, cut-off 0.1"
-
-    def verdict(b):
-        return "held" if b else "did not hold"
-
-    hp_thick = ", ".join(f"{hp[c]['thickness']:.3f}" for c in results)
-    hp_out = ", ".join(f"{hp[c]['outside_p90']:.3f}" for c in results)
-    outcome = (
-        f"outcome: with cut-off {CS_CUTOFF} and HPDM local variance {HPDM_LOCAL_VARIANCE}, "
-        f"constraint surface too thin at 10 patches (thickness "
-        f"{cs['circle-10']['thickness']:.3f} vs training {ref['circle-10']:.3f}) "
-        f"{verdict(cs_thin_10)}; under-constrains at 15 (outside p90 "
-        f"{cs['circle-15']['outside_p90']:.2f}) {verdict(cs_under_15)}; extends the U's ends "
-        f"(p99 {cs['U-15']['beyond_ends_p99']:.2f} past them) {verdict(cs_extends)}; HPDM keeps "
-        f"the thickness ({hp_thick}, outside p90 {hp_out}) {verdict(hp_keeps)} and the ends "
-        f"(p99 {hp['U-15']['beyond_ends_p99']:.2f}) {verdict(hp_ends)}; at the default cut-off "
-        f"0.1 the 10-patch constraint surface keeps {dims['circle-10'][default][1]} of 10 "
-        f"patches 2D (thickness {d10[default]['thickness']:.3f}, outside p90 "
-        f"{d10[default]['outside_p90']:.2f}); no cut-off in {list(cutoffs)} keeps both "
-        f"thickness and ends: {'true' if no_cutoff_works else 'false'}")
-    print(outcome)
+    print(f"at the default cut-off 0.1 the 10-patch constraint surface keeps "
+          f"{dims['circle-10'][default][1]} of 10 patches 2D (thickness "
+          f"{d10[default]['thickness']:.3f}, outside p90 {d10[default]['outside_p90']:.2f}); no "
+          f"cut-off in {list(cutoffs)} keeps both thickness and ends: "
+          f"{'true' if no_cutoff_works else 'false'}")
+    claim_list = _claims.report(claims({"scores": results}, args.quick))
 
     if args.plot:
         import matplotlib
@@ -230,8 +270,8 @@ def main():
             case = f"{kind}-{k}"
             ps = sets[kind]
             band = np.asarray(band_distance(kind, gp))
-            panels = (np.asarray(ps.train), np.asarray(ps.test), constrained[(case, cs_main)],
-                      constrained[(case, hp_main)])
+            panels = (np.asarray(ps.train), np.asarray(ps.test), constrained[(case, CS_MAIN)],
+                      constrained[(case, HP_MAIN)])
             for col, pts in enumerate(panels):
                 ax = axes[row, col]
                 ax.contour(gx, gy, band, levels=[0.0], colors="0.6", linewidths=0.8)
@@ -261,11 +301,9 @@ def main():
         "scores": results,
         "patch_dims_1d_2d": dims,
         "run_s": run_s,
-        "outcome": outcome,
-        "held": {"cs_too_thin_10": bool(cs_thin_10), "cs_under_constrains_15": bool(cs_under_15),
-                 "cs_extends_u_ends": bool(cs_extends), "hpdm_keeps_thickness": bool(hp_keeps),
-                 "hpdm_keeps_ends": bool(hp_ends),
-                 "no_cutoff_gives_cs_thickness_and_ends": no_cutoff_works},
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "held": {**f["held"], "no_cutoff_gives_cs_thickness_and_ends": no_cutoff_works},
         "cs_keeps_thickness_and_ends_by_cutoff": {str(c): v for c, v in cs_any.items()},
         "thesis": "constraint surface too thin at 10 patches, under-constrains at 15, extends "
                   "the U's ends; HPDM keeps the thickness and the ends",

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import time
 
+import _claims
 import _common
 import jax
 import jax.numpy as jnp
@@ -166,6 +167,37 @@ def plot(path, shapes, b, labels, phase, pdm, tri, ms):
     save_figure(fig, path)
 
 
+HOLLOW = "three-gesture data form a hollow triangle in the first 3 PDM axes"
+LOOP = "the transitions close the triangle's loop"
+BENT = "the triangle is non-planar"
+MEAN = "the PDM mean shape is invalid"
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Fig 4.2 from `triangle_measures` (`results["triangle"]`) and
+    `mean_shape_measures` (`results["mean_shape"]`), with the thresholds of the module
+    docstring. A --quick run has fewer frames, and fewer per gesture and transition, but
+    every gesture and transition: the shape of the data is there to test, less precisely."""
+    tri, ms = results["triangle"], results["mean_shape"]
+    note = "; --quick: fewer frames" if quick else ""
+    return [
+        _claims.claim(HOLLOW, "hollow", tri["hollow_ratio"], held=tri["hollow_ratio"] > 0.5,
+                      note="nearest shape to the triangle's centre / its inradius (0 filled, "
+                           "1 on the edges); held above 0.5" + note),
+        _claims.claim(LOOP, "edges are the transitions", tri["max_angular_gap_deg"],
+                      held=tri["max_angular_gap_deg"] < 90.0,
+                      note="largest angular gap of the shapes round the centre (deg); held "
+                           "under 90" + note),
+        _claims.claim(BENT, "bends through the third dimension", tri["bend_ratio"],
+                      held=tri["bend_ratio"] > 2.0,
+                      note="transitions' RMS distance from the vertices' plane / the holds' "
+                           "spread along its normal; held above 2" + note),
+        _claims.claim(MEAN, "invalid", ms["mean_shape_ratio"], held=ms["mean_shape_ratio"] > 1.0,
+                      note="the mean's distance to the nearest training shape / the 95th "
+                           "percentile of the training shapes' own; held above 1" + note),
+    ]
+
+
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
     sz = sizes(args.quick)
@@ -193,9 +225,6 @@ def main():
     v = np.asarray(tri["vertices"])
     rows = [[g, *(f"{x:+.3f}" for x in v[i])] for i, g in enumerate(GESTURES)]
     print(_common.table(rows, ["vertex (held gesture)", "b0", "b1", "b2"]))
-    hollow_held = tri["hollow_ratio"] > 0.5 and tri["max_angular_gap_deg"] < 90.0
-    bend_held = tri["bend_ratio"] > 2.0
-    mean_held = ms["mean_shape_ratio"] > 1.0
     rows = [
         ["hollow: nearest shape to the centre / inradius", f"{tri['hollow_ratio']:.2f}", "> 0.5"],
         ["loop: largest angular gap round the centre", f"{tri['max_angular_gap_deg']:.0f}°",
@@ -206,16 +235,10 @@ def main():
          f"{ms['mean_shape_ratio']:.2f}", "> 1"],
     ]
     print(_common.table(rows, ["measure", "value", "held if"]))
-    outcome = (
-        f"outcome: three-gesture data in PDM space form a hollow triangle "
-        f"{'held' if hollow_held else 'did not hold'} (nearest shape to its centre at "
-        f"{tri['hollow_ratio']:.2f} of the inradius, largest angular gap "
-        f"{tri['max_angular_gap_deg']:.0f}°), non-planar {'held' if bend_held else 'did not hold'}"
-        f" (transitions leave the vertices' plane by {tri['bend_ratio']:.1f}x the holds' "
-        f"spread), PDM mean shape invalid {'held' if mean_held else 'did not hold'} "
-        f"({ms['mean_shape_ratio']:.1f}x the 95th-percentile nearest-neighbour distance from "
-        f"any training shape) (thesis: hollow, non-planar triangle; the mean is invalid)")
-    print(outcome)
+    claim_list = _claims.report(claims({"triangle": tri, "mean_shape": ms}, args.quick))
+    verdict = {c["claim"]: c["verdict"] == "held" for c in claim_list}
+    held = {"hollow_triangle": verdict[HOLLOW] and verdict[LOOP],
+            "non_planar": verdict[BENT], "mean_shape_invalid": verdict[MEAN]}
     if args.plot:
         plot(args.plot, hs.shapes, b, hs.labels, phase, pdm, tri, ms)
     _common.write_json(args.json, {
@@ -230,9 +253,9 @@ def main():
         "extract_ms_per_frame": 1000 * extract_s / sz["n_frames"],
         "triangle": tri, "mean_shape": ms,
         "b_first3": b[:, :3].tolist(), "labels": list(hs.labels), "phase": phase,
-        "outcome": outcome,
-        "held": {"hollow_triangle": bool(hollow_held), "non_planar": bool(bend_held),
-                 "mean_shape_invalid": bool(mean_held)},
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "held": held,
         "thesis": "the data form a hollow, non-planar triangle in the first 3 PCA axes; the "
                   "PDM mean shape is itself invalid",
     })

@@ -38,6 +38,7 @@ from __future__ import annotations
 import os
 import time
 
+import _claims
 import _common
 import jax
 import jax.numpy as jnp
@@ -164,6 +165,62 @@ def plot(path, ks, spec, pdm_spec, floor, b_train, hpdm_plot, pdm, modes, travs,
     save_figure(fig, stem + "_nonvalid.png")
 
 
+def findings(results: dict) -> dict:
+    """The numbers the thesis's claims of Figs 4.22-4.24 are about, from the specificity
+    errors (`specificity`: `hpdm` per k of `ks`, `linear_pdm`) and the distances of the drawn
+    shapes to the nearest valid one (`drawn`, as `main` builds it), and whether each
+    criterion (module docstring) is met."""
+    ks, spec = list(results["ks"]), results["specificity"]
+    hp, pdm = np.asarray(spec["hpdm"], np.float64), float(spec["linear_pdm"])
+    drawn = results["drawn"]
+    j20 = int(np.argmin(np.abs(np.asarray(ks) - 20)))
+    gain_to_20, gain_past_20 = pdm - hp[j20], hp[j20] - hp[-1]
+    worst_ratio = (np.mean(drawn["hpdm_worst5_distance"])
+                   / np.mean(drawn["pdm_worst5_distance"]))
+    trav_ratio = drawn["hpdm_traversal_distance_median"] / drawn["pdm_mode_distance_median"]
+    held = {"far_better_than_pdm": bool(hp[j20] / pdm < 0.5),
+            "little_gain_20_to_80": bool(len(ks) > 1 and gain_to_20 > 0
+                                         and gain_past_20 < 0.25 * gain_to_20),
+            "hpdm_shapes_hand_like": bool(worst_ratio < 0.5 and trav_ratio < 1.0)}
+    return {"j20": j20, "ratio20": float(hp[j20] / pdm), "gain_to_20": float(gain_to_20),
+            "gain_past_20": float(gain_past_20), "worst_ratio": float(worst_ratio),
+            "traversal_ratio": float(trav_ratio), "held": held}
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Figs 4.22-4.24 from the numbers `findings` takes, with the
+    criteria of the module docstring. A --quick run (150 shapes, one k = 15, one traversal)
+    tests none of them."""
+    ks = list(results["ks"])
+    f = findings(results)
+    j20 = f["j20"]
+    share = (f["gain_past_20"] / f["gain_to_20"] if len(ks) > 1 and f["gain_to_20"]
+             else float("nan"))
+    k_draw = results["drawn"]["k"]
+    return [
+        _claims.claim(
+            "HPDM specificity far better than the linear PDM's", "far better", f["ratio20"],
+            held=f["held"]["far_better_than_pdm"], tested=not quick,
+            note=f"HPDM specificity error at k = {ks[j20]} / the linear PDM's; held under 0.5"),
+        _claims.claim(
+            "little specificity gain from 20 to 80 clusters", "not much improvement", share,
+            held=f["held"]["little_gain_20_to_80"] if len(ks) > 1 else None, tested=not quick,
+            note=f"the fall from k = {ks[j20]} to {ks[-1]} as a share of the fall from the "
+                 f"linear PDM to k = {ks[j20]}; held under 0.25"),
+        _claims.claim(
+            "HPDM's maximally non-valid shapes stay hand-like", "hand-like", f["worst_ratio"],
+            held=f["worst_ratio"] < 0.5, tested=not quick,
+            note=f"mean distance of the 5 farthest constrained random shapes from a valid one, "
+                 f"HPDM (k = {k_draw}) / linear PDM; held under 0.5"),
+        _claims.claim(
+            "HPDM's traversals stay closer to valid shapes than the PDM's modes",
+            "hand-like", f["traversal_ratio"], held=f["traversal_ratio"] < 1.0,
+            tested=not quick,
+            note=f"median distance to the nearest valid shape, HPDM (k = {k_draw}) traversals "
+                 f"/ PDM modes (±2 s.d.); held under 1"),
+    ]
+
+
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
     sz = sizes(args.quick)
@@ -230,28 +287,14 @@ def main():
     print(f"distance to the nearest valid shape (global PCA units; HPDM k={k_draw})")
     print(_common.table(rows, ["shapes", "linear PDM", "HPDM"]))
 
-    j20 = int(np.argmin(np.abs(np.asarray(ks) - 20)))
-    ratio20 = spec[j20] / pdm_error
-    gain_to_20 = pdm_error - spec[j20]
-    gain_past_20 = spec[j20] - spec[-1]
-    far_better = bool(ratio20 < 0.5)
-    little_gain = bool(len(ks) > 1 and gain_to_20 > 0 and gain_past_20 < 0.25 * gain_to_20)
-    hand_like = bool(worst["HPDM"][1].mean() < 0.5 * worst["PDM"][1].mean()
-                     and np.median(trav_d) < np.median(mode_d))
-    outcome = (
-        f"outcome: HPDM specificity error at k={ks[j20]} is {ratio20:.2f}x the linear PDM's "
-        f"({spec[j20]:.1f} vs {pdm_error:.1f}): far better "
-        f"{'held' if far_better else 'did not hold'}; k={ks[j20]} -> {ks[-1]} gains "
-        f"{gain_past_20:+.1f} "
-        f"({100 * gain_past_20 / gain_to_20 if gain_to_20 else float('nan'):.0f}% of the gain "
-        f"from the PDM to k={ks[j20]}): little gain "
-        f"{'held' if little_gain else 'did not hold' if len(ks) > 1 else 'not tested (one k)'}; "
-        f"worst shapes {worst['HPDM'][1].mean():.1f} (HPDM) vs {worst['PDM'][1].mean():.1f} "
-        f"(PDM) from a valid shape, traversals {np.median(trav_d):.1f} vs modes "
-        f"{np.median(mode_d):.1f}: HPDM stays hand-like {'held' if hand_like else 'did not hold'}"
-        f" (thesis: far better than the PDM, little gain from 20 to 80 clusters, HPDM shapes "
-        f"stay hand-like)")
-    print(outcome)
+    drawn = {"k": k_draw, "pdm_mode_distance_median": float(np.median(mode_d)),
+                  "hpdm_traversal_distance_median": float(np.median(trav_d)),
+                  "pdm_worst5_distance": worst["PDM"][1].tolist(),
+                  "hpdm_worst5_distance": worst["HPDM"][1].tolist()}
+    measured = {"ks": list(ks), "specificity": {"hpdm": spec, "linear_pdm": pdm_error},
+                "drawn": drawn}
+    f = findings(measured)
+    claim_list = _claims.report(claims(measured, args.quick))
     if args.plot:
         plot(args.plot, ks, spec, pdm_error, floor, b_train, hpdm_draw, pdm, modes, travs, worst)
     _common.write_json(args.json, {
@@ -271,15 +314,12 @@ def main():
         "specificity": {"hpdm": spec, "linear_pdm": pdm_error, "floor": floor},
         "accuracy_percent": {"hpdm": acc, "linear_pdm": acc_pdm},
         "ratio_hpdm_to_pdm": [s / pdm_error for s in spec],
-        "gain_pdm_to_k20": gain_to_20, "gain_k20_to_kmax": gain_past_20,
+        "gain_pdm_to_k20": f["gain_to_20"], "gain_k20_to_kmax": f["gain_past_20"],
         "patch_dims_histogram": dims,
-        "drawn": {"k": k_draw, "pdm_mode_distance_median": float(np.median(mode_d)),
-                  "hpdm_traversal_distance_median": float(np.median(trav_d)),
-                  "pdm_worst5_distance": worst["PDM"][1].tolist(),
-                  "hpdm_worst5_distance": worst["HPDM"][1].tolist()},
-        "outcome": outcome,
-        "held": {"far_better_than_pdm": far_better, "little_gain_20_to_80": little_gain,
-                 "hpdm_shapes_hand_like": hand_like},
+        "drawn": drawn,
+        "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "held": f["held"],
         "thesis": "HPDM specificity far better than the linear PDM; little gain from 20 to 80 "
                   "clusters; HPDM traversals and maximally non-valid shapes stay hand-like",
     })

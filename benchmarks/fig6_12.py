@@ -9,19 +9,46 @@ vertex has evidence in both, the stronger is kept), then the one update of §6.3
 motions: depth translation with a roll about the hand's long axis (what one view cannot
 see: depth, and the sign of an out-of-plane turn), and the in-plane motion of fig6_8.
 Reported: mean posed-vertex error in 3D (mm), depth error (mm), rotation error (deg),
-scale error, frames per second.
+scale error, frames per second. The outcome lines judge the thesis's claim on the depth
+and roll motion: two views resolve what one cannot when they lower its depth, rotation and
+3D vertex errors.
 
     .venv/bin/python benchmarks/fig6_12.py [--quick] [--json PATH] [--plot PATH]
 """
 
 from __future__ import annotations
 
+from _claims import claim, report
 from _common import machine, parser, table, write_json
 from _hand3d_tracking import bar_plot, errors, frames_of, hand_model, motion, run
 
 from jaxshape.mesh import Track3DOptions, mirror_stereo_rig
 
 SHAPE = (320, 640)
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claim of §6.5.1 from the tracking runs (`results["runs"]`: one record per
+    motion and view set, with `errors`' numbers): on the motion one view cannot see (depth
+    translation with a roll about the long axis), two views give smaller errors than the
+    direct view alone. A --quick run (40 frames: the motion three times as fast per frame,
+    and a coarser mesh) tests none of it."""
+    runs = {(r["motion"], r["views"]): r for r in results["runs"]}
+    one, two = runs[("depth + roll", "one view")], runs[("depth + roll", "two views")]
+    out = []
+    for key, text, what, unit in (
+            ("depth_error_mean", "two views resolve the depth one view cannot see",
+             "depth error", "mm"),
+            ("rotation_deg_mean", "two views resolve the out-of-plane roll's ambiguity",
+             "rotation error", "deg"),
+            ("vertex_3d_mean", "two views track the 3D hand better than one",
+             "3D vertex error", "mm")):
+        ratio = two[key] / one[key]
+        out.append(claim(
+            text, "helps resolve the ambiguities", ratio, held=ratio < 1.0, tested=not quick,
+            note=f"depth translation with a roll: mean {what} with two views / one "
+                 f"({two[key]:.2f} / {one[key]:.2f} {unit}); held under 1"))
+    return out
 
 
 def main() -> None:
@@ -56,9 +83,10 @@ def main() -> None:
           f"{SHAPE[1]}x{SHAPE[0]} holding a direct and a mirrored (45°) view")
     print(table(rows, ["motion", "views", "3D err", "depth err", "rot deg", "scale err %",
                        "shape err", "evidence", "fps"]))
+    claim_list = report(claims({"runs": records}, args.quick))
     write_json(args.json, {"experiment": "fig6_12", "quick": args.quick, "frames": n_frames,
                            "vertices": topology.n_vertices, "image_shape": list(SHAPE),
-                           "runs": records, "machine": machine()})
+                           "runs": records, "claims": claim_list, "machine": machine()})
     if args.plot:
         bar_plot(args.plot, [f"{r['motion']}\n{r['views']}" for r in records],
                  [r["vertex_3d_mean"] for r in records], "mean 3D vertex error (mm)")

@@ -18,7 +18,10 @@ per scan, the residual distance to the true surface after every stage, the itera
 converge, the guides used, and correspondence: how far each vertex of a later fit is from
 where the first fit's vertex lies on this hand (`hand3d_transfer`: carried by its part);
 the modes' variance; where each mode moves the hand (share of
-motion on the digits); and the two models' compactness.
+motion on the digits); and the two models' compactness. The outcome lines judge the thesis's
+claims: a fit converges when its mean distance to the true surface ends under one voxel
+(1 mm) with its residual settled before its iterations end, and a mode shows finger and
+thumb motion when the digits carry more of its motion than their share of the vertices.
 
     .venv/bin/python benchmarks/fig6_3.py [--quick] [--json PATH] [--plot PATH]
 """
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import time
 
+import _claims
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -169,6 +173,55 @@ def knuckle_mapping(template, fits) -> HybridMapping:
     return HybridMapping.create(len(part), polar, dim=3)
 
 
+#: A fit has converged onto the surface when its mean distance to it is under one voxel (mm).
+ON_SURFACE_MM = 1.0
+
+
+def _settled(r: dict) -> bool:
+    return r["final_mean_mm"] < ON_SURFACE_MM and r["converged_at"] < r["iterations"]
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of Figs 6.3-6.5 from the per-scan records (`results["scans"]`, as
+    `fit_scans` gives them, the first from a random start) and the 3D PDM's modes
+    (`results["pdm"]`: `digit_share` per mode, `digit_vertex_share`). A fit converges when
+    its mean distance to the true surface ends under one voxel (1 mm) and its residual has
+    settled (`converged_at`) before its iterations end. A --quick run fits a coarser mesh
+    to three half-resolution scans: it tests none of them."""
+    first, later = results["scans"][0], results["scans"][1:]
+    shares = results["pdm"]["digit_share"][:2]
+    base = results["pdm"]["digit_vertex_share"]
+    out = [_claims.claim(
+        "guided simplex-mesh fit converges from a random start (first scan, ~80 guides)",
+        "converges", first["final_mean_mm"], held=_settled(first), tested=not quick,
+        note=f"mean distance to the true surface (mm) at the end; held under {ON_SURFACE_MM:g} "
+             f"mm and settled before the end ({first['converged_at']} of "
+             f"{first['iterations']} iterations, {first['guides']} guides)")]
+    if later:
+        worst = max(later, key=lambda r: r["final_mean_mm"])
+        out.append(_claims.claim(
+            "later scans' fits converge from the previous fit (~25 guides, fewer iterations)",
+            "converges", worst["final_mean_mm"], held=all(_settled(r) for r in later),
+            tested=not quick,
+            note=f"the largest mean distance to the true surface (mm) of the {len(later)} "
+                 f"later scans; held if every one ends under {ON_SURFACE_MM:g} mm, settled "
+                 f"before its {worst['iterations']} iterations end ({worst['guides']} "
+                 f"guides)"))
+        slowest = max(r["converged_at"] for r in later)
+        ratio = slowest / first["converged_at"] if first["converged_at"] else float("nan")
+        out.append(_claims.claim(
+            "later scans settle in fewer iterations than the first", "fewer iterations",
+            ratio, held=slowest < first["converged_at"], tested=not quick,
+            note=f"the slowest later scan's iterations to settle / the first's "
+                 f"({slowest} / {first['converged_at']})"))
+    out.append(_claims.claim(
+        "the 3D PDM's first two modes show finger and thumb motion", "finger/thumb motion",
+        min(shares), held=all(x > base for x in shares), tested=not quick,
+        note=f"the lesser of the first two modes' shares of motion on the digits; held if "
+             f"both exceed the digits' share of the vertices ({base:.2f})"))
+    return out
+
+
 def main() -> None:
     p = parser(__doc__.splitlines()[0])
     p.add_argument("--scans", type=int, default=8)
@@ -215,10 +268,14 @@ def main() -> None:
           f"variance in the first mode {hv[0] / hv.sum():.2f} against the linear PDM's "
           f"{var[0] / var.sum():.2f}")
 
+    pdm_record = {"variances": var.tolist(), "digit_share": shares,
+                  "digit_vertex_share": float(np.mean(part > 0))}
+    claim_list = _claims.report(claims({"scans": records, "pdm": pdm_record}, args.quick))
+
     write_json(args.json, {
         "experiment": "fig6_3", "quick": args.quick, "shape_zyx": list(shape),
-        "vertices": v, "scans": records,
-        "pdm": {"variances": var.tolist(), "digit_share": shares},
+        "vertices": v, "scans": records, "claims": claim_list,
+        "pdm": pdm_record,
         "hybrid": {"variances": hv.tolist(),
                    "cylindrical": int(np.sum(np.asarray(hybrid.mapping.kind) > 0))},
         "settings": {"first_iterations": first_iters, "later_iterations": later_iters,

@@ -18,6 +18,10 @@ scenarios follow the thesis's qualitative evaluation:
 Each is run with the simple and the directional weights (eqs 6.15-6.18). Reported per run:
 mean posed-vertex error in 3D (mm) and in the image (px), rotation error (deg), scale
 error, shape error (mm), vertices with evidence, frames per second (warm, this machine).
+The outcome lines judge the thesis's claims for the directional weights: a motion is
+tracked when the mean projected-vertex error stays under 5 px, a roll is taken for a change
+of scale when the free scale's mean error exceeds 10%, and fixing the size or detecting
+occlusion helps when it lowers the error.
 
     .venv/bin/python benchmarks/fig6_8.py [--quick] [--json PATH] [--plot PATH]
 """
@@ -27,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from _claims import claim, report
 from _common import machine, parser, table, write_json
 from _hand3d_tracking import bar_plot, errors, frames_of, hand_model, motion, run
 
@@ -52,6 +57,61 @@ def settings(name: str) -> list[tuple[str, dict]]:
     if name == "occlusion":
         return [("occlusion on", {"occlusion": True}), ("occlusion off", {"occlusion": False})]
     return [("", {})]
+
+
+#: A motion is tracked when the mean projected-vertex error stays under this (px): half the
+#: reach of the edge search along each normal (21 samples 1 px apart, ±10 px).
+TRACKED_PX = 5.0
+#: A roll is taken for a change of scale when the mean scale error exceeds this.
+SCALE_TAKEN = 0.1
+
+
+def _run(runs, scenario, setting="", weights="directional"):
+    return next(r for r in runs if r["scenario"] == scenario and r["setting"] == setting
+                and r["weights"] == weights)
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """The thesis's claims of §6.4 from the tracking runs (`results["runs"]`: one record per
+    scenario, setting and weighting, with `errors`' numbers), for the directional weights
+    (eqs 6.15-6.18, the thesis's improvement on the simple ones). A --quick run (40 frames:
+    the same motions three times as fast per frame, and a coarser mesh) tests none of
+    them."""
+    runs = results["runs"]
+    inplane, deform = _run(runs, "in-plane"), _run(runs, "deformation")
+    free, fixed = _run(runs, "out-of-plane", "free scale"), _run(runs, "out-of-plane",
+                                                                   "fixed scale")
+    on, off = _run(runs, "occlusion", "occlusion on"), _run(runs, "occlusion", "occlusion off")
+    rot = fixed["rotation_deg_mean"] / free["rotation_deg_mean"]
+    occ = on["vertex_2d_px_mean"] / off["vertex_2d_px_mean"]
+    return [
+        claim("in-plane translation, rotation and scale tracked", "no difficulty",
+              inplane["vertex_2d_px_mean"], held=inplane["vertex_2d_px_mean"] < TRACKED_PX,
+              tested=not quick,
+              note=f"mean projected-vertex error (px); held under {TRACKED_PX:g} px; rotation "
+                   f"error {inplane['rotation_deg_mean']:.1f} deg, scale error "
+                   f"{100 * inplane['scale_error_mean']:.1f}%"),
+        claim("with free scale an out-of-plane roll is taken for a change of scale",
+              "decrease in scale", free["scale_error_mean"],
+              held=free["scale_error_mean"] > SCALE_TAKEN, tested=not quick,
+              note=f"mean scale error over a 40 deg roll (the true scale is constant); held "
+                   f"over {SCALE_TAKEN:g}"),
+        claim("out-of-plane roll tracked better with the size fixed", "better", rot,
+              held=rot < 1.0, tested=not quick,
+              note=f"mean rotation error with the scale fixed / free ("
+                   f"{fixed['rotation_deg_mean']:.1f} / {free['rotation_deg_mean']:.1f} deg); "
+                   f"held under 1"),
+        claim("clearly visible deformations tracked", "tracked well",
+              deform["vertex_2d_px_mean"], held=deform["vertex_2d_px_mean"] < TRACKED_PX,
+              tested=not quick,
+              note=f"a 2 s.d. swing of mode 1: mean projected-vertex error (px); held under "
+                   f"{TRACKED_PX:g} px"),
+        claim("occlusion detection stops occluded vertices being drawn to visible edges",
+              "no longer experienced", occ, held=occ < 1.0, tested=not quick,
+              note=f"hand side-on: mean projected-vertex error with occlusion detection / "
+                   f"without ({on['vertex_2d_px_mean']:.2f} / {off['vertex_2d_px_mean']:.2f} "
+                   f"px); held under 1"),
+    ]
 
 
 def main() -> None:
@@ -84,9 +144,10 @@ def main() -> None:
           f"{n_frames} frames {SHAPE[1]}x{SHAPE[0]}, one iteration per frame")
     print(table(rows, ["scenario", "setting", "weights", "3D err", "2D err px", "rot deg",
                        "rot max", "scale err %", "shape err", "evidence", "fps"]))
+    claim_list = report(claims({"runs": records}, args.quick))
     write_json(args.json, {"experiment": "fig6_8", "quick": args.quick, "vertices": v,
                            "frames": n_frames, "image_shape": list(SHAPE), "runs": records,
-                           "machine": machine()})
+                           "claims": claim_list, "machine": machine()})
     if args.plot:
         bar_plot(args.plot, [f"{r['scenario']}\n{r['setting']}\n{r['weights']}" for r in records],
                  [r["vertex_2d_px_mean"] for r in records], "mean projected vertex error (px)")

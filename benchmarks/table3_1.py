@@ -10,17 +10,46 @@ quadratic and cubic PRPDM ≈ 6x. We time `from_params` for each model fitted to
   `lax.scan` (the arithmetic, without dispatch);
 - `batch`: per instance, a `jit(vmap)` batch of 10,000 (1,000 with --quick).
 
+The outcome lines judge the `in_loop` ratios (the thesis counted instances generated one
+after another), each held within 0.7-1.3x of the thesis's.
+
 Usage: python benchmarks/table3_1.py [--quick] [--json PATH] [--plot PATH]
 """
 
 from __future__ import annotations
 
+import _claims
 import _common
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxshape import data, models
+
+#: Table 3.1's cost of one instance relative to the standard PDM (MIPS R4400 cycle counts)
+THESIS = {"Standard PDM": 1.0, "Quadratic PRPDM": 6.15, "Cubic PRPDM": 6.57, "Hybrid PDM": 1.03}
+
+
+def claims(results: dict, quick: bool) -> list[dict]:
+    """Table 3.1's claims from the measured costs (`results`: model -> `in_loop_ratio`,
+    `batch_ratio`, as `main` builds them): each model's cost per instance, generated one
+    after another in a compiled loop (the thesis's sequential count), relative to the
+    standard PDM, counted as held within 0.7-1.3x of the thesis's ratio. A --quick run times
+    too few instances and repeats on a shared machine to test a ratio to within 30%."""
+    out = []
+    for name, text in (("Hybrid PDM", "hybrid PDM instance costs about the standard PDM's"),
+                       ("Quadratic PRPDM", "quadratic PRPDM instance costs about 6x the "
+                                           "standard PDM's"),
+                       ("Cubic PRPDM", "cubic PRPDM instance costs about 6.5x the standard "
+                                       "PDM's")):
+        r, want = results[name], THESIS[name]
+        ratio = r["in_loop_ratio"]
+        out.append(_claims.claim(
+            text, f"{want:.2f}x", ratio, held=0.7 * want <= ratio <= 1.3 * want,
+            tested=not quick,
+            note=f"per instance in a compiled loop; held within 0.7-1.3x of {want:.2f}x; "
+                 f"batched (jit(vmap)) {r['batch_ratio']:.2f}x"))
+    return out
 
 
 def fit_models(key, n_modes: int):
@@ -63,12 +92,12 @@ def measure(model, key, batch: int, loop: int, repeats: int) -> dict:
 
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
-    batch, loop, repeats = (1_000, 200, 5) if args.quick else (10_000, 1_000, 9)
+    batch, n_loop, repeats = (1_000, 200, 5) if args.quick else (10_000, 1_000, 9)
     key = jax.random.key(args.seed)
     fitted = fit_models(key, n_modes=4)
     results = {}
     for name, model in fitted.items():
-        results[name] = measure(model, jax.random.fold_in(key, 1), batch, loop, repeats)
+        results[name] = measure(model, jax.random.fold_in(key, 1), batch, n_loop, repeats)
     base = results["Standard PDM"]
     rows = []
     for name, r in results.items():
@@ -79,14 +108,7 @@ def main():
                      f"{r['batch_ratio']:.2f}"])
     print(_common.table(rows, ["model", "call µs", "in-loop µs", "batch µs", "call x",
                                "in-loop x", "batch x"]))
-    loop = {k: r["in_loop_ratio"] for k, r in results.items()}
-    vec = {k: r["batch_ratio"] for k, r in results.items()}
-    outcome = (f"outcome: per instance in a compiled loop the hybrid costs "
-               f"{loop['Hybrid PDM']:.2f}x the standard PDM, the quadratic / cubic PRPDM "
-               f"{loop['Quadratic PRPDM']:.1f}x / {loop['Cubic PRPDM']:.1f}x; batched "
-               f"{vec['Hybrid PDM']:.2f}x and {vec['Quadratic PRPDM']:.1f}x / "
-               f"{vec['Cubic PRPDM']:.1f}x (thesis: hybrid 1.03x, PRPDMs about 6x)")
-    print(outcome)
+    claim_list = _claims.report(claims(results, args.quick))
     if args.plot:
         import matplotlib
 
@@ -107,11 +129,11 @@ def main():
         fig.tight_layout()
         save_figure(fig, args.plot)
     _common.write_json(args.json, {
-        "experiment": "table3_1", "params": {"batch": batch, "loop": loop, "repeats": repeats,
+        "experiment": "table3_1", "params": {"batch": batch, "loop": n_loop, "repeats": repeats,
                                              "n_modes": 4, "seed": args.seed, "quick": args.quick},
-        "results": results, "outcome": outcome,
-        "thesis": {"Standard PDM": 1.0, "Quadratic PRPDM": 6.15, "Cubic PRPDM": 6.57,
-                   "Hybrid PDM": 1.03},
+        "results": results, "claims": claim_list, "quick": args.quick,
+        "outcome": "\n".join(_claims.line(c) for c in claim_list),
+        "thesis": THESIS,
     })
 
 

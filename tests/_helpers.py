@@ -39,10 +39,29 @@ def subprocess_env(*, device_count: int | None = None, optimised: bool = False, 
     return {**os.environ, "XLA_FLAGS": " ".join(flags), **extra}
 
 
+VERDICTS = ("held", "not held", "not tested")
+CLAIM_KEYS = {"claim", "thesis", "measured", "interval", "verdict", "note"}
+
+
+def check_claims(result: dict, lines: list[str]) -> None:
+    """A benchmark's JSON `claims` (`benchmarks/_claims.py`): well formed, one printed
+    `outcome:` line each, in order, and the same lines under `outcome`."""
+    claims = result["claims"]
+    assert claims and isinstance(result["quick"], bool)
+    printed = [line for line in lines if line.startswith("outcome:")]
+    assert len(printed) == len(claims)
+    for c, line in zip(claims, printed):
+        assert set(c) == CLAIM_KEYS and c["verdict"] in VERDICTS, c
+        assert line.startswith(f"outcome: {c['claim']}: {c['verdict']} (thesis "), line
+        assert c["interval"] is None or len(c["interval"]) == 2
+    if "outcome" in result:
+        assert result["outcome"] == "\n".join(printed)
+
+
 def run_quick(script, tmp_path, timeout=400):
     """Run `benchmarks/<script> --quick` with JSON and PNG output into `tmp_path`; check it
-    ends with its outcome line, writes finite JSON holding that outcome and a PNG; return
-    `(json payload, png path)`."""
+    ends with its outcome lines, writes finite JSON holding them (and its claims, where it
+    has them) and a PNG; return `(json payload, png path)`."""
     j, p = tmp_path / "out.json", tmp_path / "out.png"
     out = subprocess.run(
         [sys.executable, os.path.join("benchmarks", script), "--quick", "--json", str(j),
@@ -50,10 +69,12 @@ def run_quick(script, tmp_path, timeout=400):
     assert out.returncode == 0, out.stderr
     lines = out.stdout.strip().splitlines()
     assert lines[-1].startswith("wrote ")
-    outcome = lines[-2]
-    assert outcome.startswith("outcome:")
+    assert lines[-2].startswith("outcome:")
     result = json.loads(j.read_text())
-    assert result["outcome"] == outcome
+    if "claims" in result:
+        check_claims(result, lines)
+    else:
+        assert result["outcome"] == lines[-2]
     assert result["params"]["quick"] is True
     assert all_finite(result)
     assert all(isinstance(v, bool) for v in result["held"].values())

@@ -1,5 +1,6 @@
 """The automatic-hand reproduction scripts (Figs 4.2 and 4.24) in quick mode: each prints a
-table ending in an outcome line, writes finite JSON holding that outcome, and PNGs."""
+table ending in an outcome line per claim, writes finite JSON holding those claims, and
+PNGs."""
 
 
 import numpy as np
@@ -8,6 +9,7 @@ from _helpers import PNG, run_quick
 
 def test_fig4_2_quick(tmp_path):
     result, _ = run_quick("fig4_2.py", tmp_path)
+    assert all(c["verdict"] != "not tested" for c in result["claims"])
     assert set(result["held"]) == {"hollow_triangle", "non_planar", "mean_shape_invalid"}
     n = result["params"]["n_frames"]
     assert result["status_counts"]["ok"] == result["n_shapes"] <= n
@@ -25,6 +27,7 @@ def test_fig4_2_quick(tmp_path):
 
 def test_fig4_24_quick(tmp_path):
     result, p = run_quick("fig4_24.py", tmp_path)
+    assert {c["verdict"] for c in result["claims"]} == {"not tested"}
     assert set(result["held"]) == {"far_better_than_pdm", "little_gain_20_to_80",
                                    "hpdm_shapes_hand_like"}
     ks = result["params"]["ks"]

@@ -1,5 +1,6 @@
 """The Chapter 4 reproduction scripts (Figs 4.12-4.15): each runs with --quick, prints a
-table ending in an outcome line, writes finite JSON holding that outcome, and a PNG."""
+table ending in an outcome line per claim, writes finite JSON holding those claims, and a
+PNG."""
 
 import json
 import os
@@ -15,6 +16,13 @@ from _helpers import ROOT, all_finite, run_quick
 def test_chapter4_benchmark_quick(tmp_path, script):
     result, _ = run_quick(script, tmp_path)
     params = result["params"]
+    verdicts = [c["verdict"] for c in result["claims"]]
+    if script == "fig4_15.py":   # the same bands and patches at --quick size: all tested
+        assert "not tested" not in verdicts
+    elif script == "fig4_13.py":   # only the linear PDM's accuracy is tested at --quick size
+        assert verdicts[0] != "not tested" and set(verdicts[1:]) == {"not tested"}
+    else:
+        assert set(verdicts) == {"not tested"}
     if script == "fig4_12.py":
         acc = np.asarray(result["accuracy_percent"]["all"])
         spec = np.asarray(result["specificity"]["all"])

@@ -29,8 +29,9 @@ K_PATCHES = pipeline.K_PATCHES
 
 
 def train(key, n_frames: int, k: int = K_PATCHES) -> dict:
-    """The training sequence, its automatic shapes, the HPDM and the shape-parameter
-    sequences (runs of consecutive valid frames) the dynamics learn from."""
+    """The training sequence, its automatic shapes, the HPDM and the sequences (runs of
+    consecutive valid frames) the dynamics learn from: shape parameters (`b_sequences`)
+    and whole states, pose included (`s_sequences`)."""
     k_seq, k_fit = jax.random.split(key)
     t0 = time.perf_counter()
     seq = data.hand_training_sequence(k_seq, n_frames)
@@ -41,7 +42,9 @@ def train(key, n_frames: int, k: int = K_PATCHES) -> dict:
     every = pipeline.parameter_runs(hpdm, hs.shapes, hs.frame_index, min_length=1)
     b = np.concatenate(every)
     runs = [r for r in every if len(r) >= 4]
-    return {"hpdm": hpdm, "shapes": hs.shapes, "b": b, "b_sequences": runs,
+    states = pipeline.state_runs(hpdm, hs.shapes, hs.frame_index, min_length=4)
+    return {"hpdm": hpdm, "shapes": hs.shapes, "frame_index": hs.frame_index, "b": b,
+            "b_sequences": runs, "s_sequences": states,
             "n_shapes": int(len(hs.shapes)), "seconds_data": t1 - t0, "seconds_fit": t2 - t1}
 
 

@@ -12,12 +12,14 @@ of illustration only"): when a frame's fitness falls below `FITNESS_FAIL`, 2,000
 states around the last pose (shape parameters drawn from the training shapes) are scored and
 ASM is run from the best 8; the best result is kept and counted as a re-initialisation.
 
-Reported per tracker and speed: failures (frames with contour error above the threshold, and
-how many separate failure episodes), the median error, re-initialisations (ASM), and the
-time per frame (a second, warm run of the whole sequence); the hybrid's time over
-CONDENSATION's. The thesis: the hybrid beats CONDENSATION and runs ~1.5x faster; at 8x speed
-ASM needs re-initialising every few frames while the hybrid fails at most once and
-recovers by itself.
+Reported per tracker and speed: failures (frames whose contour error is above
+`max(3 px, floor + 1 px)`, the floor being the model's own fit of the true silhouette, as in
+fig5_5; and how many separate failure episodes), the median error, re-initialisations
+(ASM), and the time per frame (a second, warm run of the whole sequence); the hybrid's time
+over CONDENSATION's, and the time of the frame's preparation alone (smoothing, edge
+strengths, packing: shared by every tracker, whatever its particles). The thesis: the hybrid
+beats CONDENSATION and runs ~1.5x faster; at 8x speed ASM needs re-initialising every few
+frames while the hybrid fails at most once and recovers by itself.
 
 Usage: python benchmarks/fig5_8.py [--quick] [--json PATH] [--plot PATH] [--seed S]
 """
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import time
 
+import _claims
 import _common
 import _hand_tracking as H
 import fig5_5
@@ -34,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxshape import fit, image, track
+from jaxshape.fit._asm import prepare_levels
 
 THRESHOLD_PX = fig5_5.THRESHOLD_PX
 FITNESS_FAIL = 0.6
@@ -126,6 +130,8 @@ def experiment(key, sz):
     for speed, n, step in (("moderate", sz["n_moderate"], 1), ("8x", sz["n_fast"], 8)):
         te = H.test_sequence(k_test, n, kind="typical", step=step)
         s_true = H.true_states(hpdm, te["silhouettes"])
+        oracle = track.shapes_of(hpdm, jnp.asarray(np.nan_to_num(s_true)))
+        floor = H.errors(np.asarray(oracle), te["seq"])
         frames = jnp.asarray(te["frames"])
         res = {}
         r, spf = run_stochastic(hybrid, k_h, frames, H.initial_population(hpdm, s_true[0], n_h))
@@ -143,8 +149,39 @@ def experiment(key, sz):
                                 "s_per_frame": (time.perf_counter() - t0) / n}
         for v in res.values():
             v["errors"] = H.errors(v["shapes"], te["seq"])
-        out["speeds"][speed] = {"results": res, "n_frames": n, "step": step}
+        out["speeds"][speed] = {"results": res, "n_frames": n, "step": step, "floor": floor}
+    prep = jax.jit(lambda f: prepare_levels(f, 1, 1.0, jnp.float32(0.25), 24))
+    out["prepare_ms"] = 1e3 * _common.time_call(prep, frames[0], repeats=15,
+                                                inner=5)["median_s"]
     return out
+
+
+def claims(res: dict, quick: bool) -> list[dict]:
+    """The thesis's Fig 5.8 claims from the per-speed numbers `res[speed][tracker]`."""
+    mod, fast = res["moderate"], res["8x"]
+    ratio = mod["hybrid"]["ms_per_frame"] / mod["CONDENSATION"]["ms_per_frame"]
+    fewer = mod["hybrid"]["failed_frames"] < mod["CONDENSATION"]["failed_frames"]
+    reinit_every = fast["ASM + re-init"]["n_frames"] / max(
+        1, fast["ASM + re-init"]["reinitialisations"])
+    h8 = fast["hybrid"]["failure_episodes"]
+    return [
+        _claims.claim("the hybrid (50 particles, 50 ASM cycles) fails on fewer frames than "
+                      "CONDENSATION with 150 particles", "hybrid beats CONDENSATION",
+                      mod["hybrid"]["failed_frames"], held=fewer, tested=not quick,
+                      note=f"failed frames at moderate speed, CONDENSATION "
+                           f"{mod['CONDENSATION']['failed_frames']}"),
+        _claims.claim("the hybrid runs faster than CONDENSATION with 150 particles",
+                      "~1.5x faster (<= 0.67x the time)", ratio, held=ratio <= 0.67,
+                      tested=not quick, note="time per frame, hybrid / CONDENSATION, one run"),
+        _claims.claim("at 8x speed ASM needs re-initialising every few frames",
+                      "every few frames", reinit_every, held=reinit_every <= 10,
+                      tested=not quick, note="frames per re-initialisation (held at <= 10)"),
+        _claims.claim("at 8x speed the hybrid fails at most once and recovers by itself",
+                      "at most 1 failure episode", h8, held=h8 <= 1, tested=not quick,
+                      note=f"failure episodes; CONDENSATION "
+                           f"{fast['CONDENSATION']['failure_episodes']}, ASM + re-init "
+                           f"{fast['ASM + re-init']['failure_episodes']}"),
+    ]
 
 
 def plot(path, ex):
@@ -178,13 +215,16 @@ def main():
     sz = sizes(args.quick)
     t0 = time.perf_counter()
     ex = experiment(jax.random.key(args.seed), sz)
-    rows, payload = [], {"sizes": sz, "threshold_px": THRESHOLD_PX,
-                         "fitness_fail": FITNESS_FAIL, "speeds": {}}
+    rows, payload = [], {"experiment": "fig5_8", "quick": args.quick, "sizes": sz,
+                         "threshold_px": THRESHOLD_PX, "fitness_fail": FITNESS_FAIL,
+                         "speeds": {}}
     for speed, sp in ex["speeds"].items():
         res = {}
         for name, r in sp["results"].items():
-            bad = ~(np.isfinite(r["errors"]) & (r["errors"] <= THRESHOLD_PX))
-            res[name] = {"failed_frames": int(bad.sum()), "failure_episodes": episodes(bad),
+            limit = fig5_5.thresholds(sp["floor"])
+            bad = ~(np.isfinite(r["errors"]) & (r["errors"] <= limit))
+            res[name] = {"n_frames": sp["n_frames"], "failed_frames": int(bad.sum()),
+                         "failure_episodes": episodes(bad),
                          "median_error_px": float(np.nanmedian(r["errors"])),
                          "reinitialisations": int(np.sum(r.get("reinit", [0]))),
                          "ms_per_frame": 1e3 * r["s_per_frame"],
@@ -197,6 +237,10 @@ def main():
         rows.append([speed, "hybrid / CONDENSATION time", f"{ratio:.2f}", "", "", "", ""])
     print(_common.table(rows, ["speed", "tracker", "failed frames", "failure episodes",
                                "median err px", "re-inits", "ms / frame"]))
+    print(f"preparing a frame alone (every tracker does it once): {ex['prepare_ms']:.2f} ms")
+    results = {sp: v["results"] for sp, v in payload["speeds"].items()}
+    payload["claims"] = _claims.report(claims(results, args.quick))
+    payload["prepare_ms"] = ex["prepare_ms"]
     payload.update({"seconds_total": time.perf_counter() - t0, "machine": _common.machine()})
     _common.write_json(args.json, payload)
     if args.plot:

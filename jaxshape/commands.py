@@ -189,8 +189,7 @@ def train(args) -> int:
         if is_sequence:
             try:
                 if args.model_type == "hpdm":
-                    runs = pipeline.parameter_runs(model, shapes, frame_index)
-                    dynamics = track.MarkovDynamics.fit(model, runs, pose_sd=pipeline.POSE_SD)
+                    dynamics = pipeline.fit_markov(model, shapes, frame_index)
                 else:
                     dynamics = track.FokkerPlanck.fit(
                         pipeline.state_runs(model, shapes, frame_index))

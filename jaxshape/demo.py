@@ -97,7 +97,7 @@ def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> 
     hpdm = pipeline.fit_hpdm(k_fit, train_set.shapes, sz["k"])
     every = pipeline.parameter_runs(hpdm, train_set.shapes, train_set.frame_index, 1)
     runs = [r for r in every if len(r) >= 4]
-    markov = track.MarkovDynamics.fit(hpdm, runs, pose_sd=pipeline.POSE_SD)
+    markov = pipeline.fit_markov(hpdm, train_set.shapes, train_set.frame_index)
     done("models", t0)
 
     t0 = time.perf_counter()

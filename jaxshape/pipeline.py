@@ -105,6 +105,15 @@ def state_runs(model, shapes, frame_index, min_length: int = 4) -> list[np.ndarr
             for r in consecutive_runs(frame_index, min_length)]
 
 
+def fit_markov(model, shapes, frame_index, min_length: int = 4) -> track.MarkovDynamics:
+    """The Markov dynamics of an HPDM learned from a training sequence's shapes (in
+    `state_runs`), with the pose of each move between patches learned and applied on a
+    jump (`MarkovDynamics.fit(jump_pose=True)`: a shape's pose jumps with it when its
+    outline changes suddenly; docs/reproduction.md) and the pose noise `POSE_SD`."""
+    runs = state_runs(model, shapes, frame_index, min_length)
+    return track.MarkovDynamics.fit(model, runs, pose_sd=POSE_SD, jump_pose=True)
+
+
 def initial_state(model, landmarks) -> np.ndarray:
     """`(4 + t,)` the state whose model instance best fits image landmarks `(N, 2)` (e.g.
     the first frame's silhouette): pose and constrained `b` by `fit_points`."""

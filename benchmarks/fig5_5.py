@@ -88,23 +88,26 @@ def thresholds(floor: np.ndarray) -> np.ndarray:
     return np.maximum(THRESHOLD_PX, np.nan_to_num(floor, nan=np.inf) + FLOOR_MARGIN_PX)
 
 
-def per_change(errors: np.ndarray, te: dict) -> dict:
-    """Frames to recover (censored at the gap), mean error in the `AFTER` frames after each
-    completed change, and the median error between changes."""
+def per_change(errors: np.ndarray, te: dict, fitness=None) -> dict:
+    """Frames to recover (censored at the gap), the mean error and modal fitness in the
+    `AFTER` frames after each completed change, and the median error between changes."""
     e = np.asarray(errors, np.float64)
+    fit = np.full(e.shape, np.nan) if fitness is None else np.asarray(fitness, np.float64)
     good = np.where(np.isfinite(e), e <= thresholds(te["floor"]), False)
     done = [int(c) for c in te["done"] if c < len(e)]
-    rec, recovered, after, between = [], [], [], []
+    rec, recovered, after, fit_after, between = [], [], [], [], []
     for i, c in enumerate(done):
         stop = done[i + 1] if i + 1 < len(done) else len(e)
         r = next((f - c for f in range(c, stop - HOLD + 1) if good[f:f + HOLD].all()), None)
         rec.append(float(stop - c if r is None else r))
         recovered.append(r is not None)
         after.append(float(np.nanmean(e[c:min(stop, c + AFTER)])))
+        fit_after.append(float(np.mean(fit[c:min(stop, c + AFTER)])))
         if stop - (c + AFTER) >= 3:
             between.append(float(np.nanmedian(e[c + AFTER:stop])))
     return {"recovery_frames": rec, "recovered": recovered, "error_after_px": after,
-            "error_between_px": between, "tracked_fraction": float(np.mean(good))}
+            "fitness_after": fit_after, "error_between_px": between,
+            "tracked_fraction": float(np.mean(good))}
 
 
 def run_stochastic(trk, key, te, keep_populations=False, timed=False) -> dict:
@@ -131,7 +134,7 @@ def run_asm(hpdm, te) -> dict:
 
 def score(run: dict, te: dict) -> dict:
     run["errors"] = H.errors(run["shapes"], te["seq"])
-    run.update(per_change(run["errors"], te))
+    run.update(per_change(run["errors"], te, run["fitness"]))
     return run
 
 
@@ -290,6 +293,7 @@ def pooled(keys: list[dict]) -> dict:
             "recovery_frames": sum((r["recovery_frames"] for r in rs), []),
             "recovered": sum((r["recovered"] for r in rs), []),
             "error_after_px": sum((r["error_after_px"] for r in rs), []),
+            "fitness_after": sum((r["fitness_after"] for r in rs), []),
             "error_between_px": sum((r["error_between_px"] for r in rs), []),
             "tracked_fraction": [r["tracked_fraction"] for r in rs],
             "ms_per_frame": [r.get("ms_per_frame", np.nan) for r in rs]}
@@ -328,11 +332,13 @@ def summary_rows(pool: dict) -> list[list]:
         rf = _claims.mean_interval(p["recovery_frames"])
         ea = _claims.mean_interval(p["error_after_px"])
         eb = _claims.mean_interval(p["error_between_px"])
+        fa = _claims.mean_interval(p["fitness_after"])
         rows.append([name, f"{tf[0]:.2f} [{tf[1]:.2f}, {tf[2]:.2f}]",
                      f"{np.mean(p['recovered']):.2f}",
                      f"{rf[0]:.1f} [{rf[1]:.1f}, {rf[2]:.1f}]",
                      f"{ea[0]:.2f} [{ea[1]:.2f}, {ea[2]:.2f}]",
                      f"{eb[0]:.2f} [{eb[1]:.2f}, {eb[2]:.2f}]",
+                     f"{fa[0]:.3f} [{fa[1]:.3f}, {fa[2]:.3f}]",
                      f"{np.nanmean(p['ms_per_frame']):.1f}"])
     return rows
 
@@ -434,7 +440,8 @@ def main():
           f"particles (hybrids {sz['hybrid'][0]} particles, {sz['hybrid'][1]} ASM iterations)")
     print(_common.table(summary_rows(pool), [
         "tracker", "frames tracked", "changes recovered", "frames to recover",
-        f"error {AFTER} frames after px", "error between px", "ms / frame"]))
+        f"error {AFTER} frames after px", "error between px", f"fitness {AFTER} frames after",
+        "ms / frame"]))
     floor = float(np.nanmedian(np.concatenate([k["test"]["floor"] for k in keys])))
     print(f"model floor (true silhouette fitted by the model): median {floor:.2f} px; "
           f"intervals 95% over keys or changes")

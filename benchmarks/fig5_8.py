@@ -126,6 +126,8 @@ def experiment(key, sz):
     hybrid = track.hybrid_tracker(hpdm, markov, n_particles=n_h, budget=budget, closed=False,
                                   **fig5_5.LIKELIHOOD)
     cond = fig5_5.condensation(hpdm, markov, sz["condensation"])
+    # the control for the hybrid's cost: its CONDENSATION alone, without the refinement
+    bare = fig5_5.condensation(hpdm, markov, n_h)
     out = {"train": tr, "speeds": {}}
     for speed, n, step in (("moderate", sz["n_moderate"], 1), ("8x", sz["n_fast"], 8)):
         te = H.test_sequence(k_test, n, kind="typical", step=step)
@@ -141,6 +143,10 @@ def experiment(key, sz):
                                 H.initial_population(hpdm, s_true[0], sz["condensation"]))
         res["CONDENSATION"] = {"shapes": np.asarray(r.modal_shape),
                                "fitness": np.asarray(r.modal_fitness), "s_per_frame": spf}
+        r, spf = run_stochastic(bare, k_h, frames, H.initial_population(hpdm, s_true[0], n_h))
+        res[f"CONDENSATION {n_h}, no refinement"] = {
+            "shapes": np.asarray(r.modal_shape), "fitness": np.asarray(r.modal_fitness),
+            "s_per_frame": spf}
         asm = ASMWithRecovery(hpdm, tr["b"], k_a)
         asm.run(te["frames"][:2], s_true[0])  # compile
         t0 = time.perf_counter()
@@ -160,6 +166,10 @@ def claims(res: dict, quick: bool) -> list[dict]:
     """The thesis's Fig 5.8 claims from the per-speed numbers `res[speed][tracker]`."""
     mod, fast = res["moderate"], res["8x"]
     ratio = mod["hybrid"]["ms_per_frame"] / mod["CONDENSATION"]["ms_per_frame"]
+    bare = [v for k, v in mod.items() if k.endswith("no refinement")]
+    bound = (f"; its CONDENSATION alone, without the refinement, "
+             f"{bare[0]['ms_per_frame'] / mod['CONDENSATION']['ms_per_frame']:.2f}x" if bare
+             else "")
     fewer = mod["hybrid"]["failed_frames"] < mod["CONDENSATION"]["failed_frames"]
     reinit_every = fast["ASM + re-init"]["n_frames"] / max(
         1, fast["ASM + re-init"]["reinitialisations"])
@@ -172,7 +182,8 @@ def claims(res: dict, quick: bool) -> list[dict]:
                            f"{mod['CONDENSATION']['failed_frames']}"),
         _claims.claim("the hybrid runs faster than CONDENSATION with 150 particles",
                       "~1.5x faster (<= 0.67x the time)", ratio, held=ratio <= 0.67,
-                      tested=not quick, note="time per frame, hybrid / CONDENSATION, one run"),
+                      tested=not quick,
+                      note=f"time per frame, hybrid / CONDENSATION, one run{bound}"),
         _claims.claim("at 8x speed ASM needs re-initialising every few frames",
                       "every few frames", reinit_every, held=reinit_every <= 10,
                       tested=not quick, note="frames per re-initialisation (held at <= 10)"),

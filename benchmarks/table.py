@@ -98,23 +98,32 @@ def chapter5(results_dir: str) -> str:
     if os.path.exists(path):
         with open(path) as f:
             payload = json.load(f)
+        noise = payload.get("noise", {})
         out += [f"fig5_5: {payload['n_keys']} keys, "
                 f"{len(payload['results']['Markov']['recovery_frames'])} sudden changes "
-                f"({_machine(payload)}).", "",
+                f"({_machine(payload)}); shape noise chosen on validation data: Fokker-Planck "
+                f"shape_sd {noise.get('fp_shape_sd')}, Markov spread "
+                f"{noise.get('markov_spread')}. Means with 95% bootstrap intervals, frames "
+                f"tracked over keys, the rest over changes.", "",
                 "| tracker | frames tracked | changes recovered | frames to recover | "
-                "error 15 frames after (px) | error between changes (px) |",
-                "| --- | --- | --- | --- | --- | --- |"]
+                "error 15 frames after (px) | error between changes (px) | "
+                "modal fitness 15 frames after |",
+                "| --- | --- | --- | --- | --- | --- | --- |"]
         for name, r in payload["results"].items():
             rec = sum(r["recovered"]) / max(1, len(r["recovered"]))
             out.append(f"| {name} | {_mean_ci(r['tracked_fraction'])} | {rec:.2f} | "
                        f"{_mean_ci(r['recovery_frames'])} | {_mean_ci(r['error_after_px'])} | "
-                       f"{_mean_ci(r['error_between_px'])} |")
+                       f"{_mean_ci(r['error_between_px'])} | "
+                       f"{_mean_ci(r.get('fitness_after', []))} |")
         out.append("")
     path = os.path.join(results_dir, "markov_ablation.json")
     if os.path.exists(path):
         with open(path) as f:
             payload = json.load(f)
-        out += [f"markov_ablation: {payload['n_keys']} keys ({_machine(payload)}).", "",
+        out += [f"markov_ablation: {payload['n_keys']} keys ({_machine(payload)}), one "
+                f"setting changed at a time from the defaults (Fokker-Planck shape_sd 0.3, "
+                f"Markov spread 1.0, 300 particles). Means with 95% bootstrap intervals, frames "
+                f"tracked over keys, the rest over changes.", "",
                 "| variant | frames to recover | error 15 frames after (px) | frames tracked |",
                 "| --- | --- | --- | --- |"]
         for name, r in payload["results"].items():

@@ -110,19 +110,32 @@ def per_change(errors: np.ndarray, te: dict, fitness=None) -> dict:
             "tracked_fraction": float(np.mean(good))}
 
 
-def run_stochastic(trk, key, te, keep_populations=False, timed=False) -> dict:
-    """One tracked sequence; `timed`: also the time per frame of a second, warm run."""
+TIMING_ROUNDS = 5
+
+
+def run_stochastic(trk, key, te, keep_populations=False) -> dict:
+    """One tracked sequence (`timings` measures the time per frame)."""
     init = H.initial_population(trk.model, te["s_true"][0], trk.n_particles)
-    frames = jnp.asarray(te["frames"])
-    res = trk.run(key, frames, init, keep_populations=keep_populations)
+    res = trk.run(key, jnp.asarray(te["frames"]), init, keep_populations=keep_populations)
     jax.block_until_ready(res.modal_shape)
-    ms = np.nan
-    if timed:
-        t0 = time.perf_counter()
-        jax.block_until_ready(trk.run(key, frames, init).modal_shape)
-        ms = 1e3 * (time.perf_counter() - t0) / len(frames)
     return {"shapes": np.asarray(res.modal_shape), "fitness": np.asarray(res.modal_fitness),
-            "ms_per_frame": ms, "result": res}
+            "ms_per_frame": np.nan, "result": res, "tracker": trk, "key": key}
+
+
+def timings(runs: dict, te) -> dict:
+    """The median time per frame (ms) of warm runs of the whole sequence, the trackers
+    taking turns for `TIMING_ROUNDS` rounds, so that a change in the machine's speed falls
+    on all of them alike."""
+    frames = jnp.asarray(te["frames"])
+    samples = {name: [] for name in runs}
+    for _ in range(TIMING_ROUNDS):
+        for name, r in runs.items():
+            trk = r["tracker"]
+            init = H.initial_population(trk.model, te["s_true"][0], trk.n_particles)
+            t0 = time.perf_counter()
+            jax.block_until_ready(trk.run(r["key"], frames, init).modal_shape)
+            samples[name].append(1e3 * (time.perf_counter() - t0) / len(frames))
+    return {name: float(np.median(v)) for name, v in samples.items()}
 
 
 def run_asm(hpdm, te) -> dict:
@@ -192,11 +205,14 @@ def one_key(key, sz: dict, noise: dict, trackers=TRACKERS, keep_populations=Fals
         if name == "ASM":
             r = run_asm(hpdm, te)
         elif name.startswith("hybrid "):
-            r = run_stochastic(hybrid(hpdm, dyn[name.split(" ", 1)[1]], n_hybrid, budget), k, te,
-                               timed=timed)
+            r = run_stochastic(hybrid(hpdm, dyn[name.split(" ", 1)[1]], n_hybrid, budget), k, te)
         else:
-            r = run_stochastic(condensation(hpdm, dyn[name], n), k, te, keep_populations, timed)
+            r = run_stochastic(condensation(hpdm, dyn[name], n), k, te, keep_populations)
         out["trackers"][name] = score(r, te)
+    if timed:
+        stochastic = {n: r for n, r in out["trackers"].items() if "tracker" in r}
+        for name, ms in timings(stochastic, te).items():
+            out["trackers"][name]["ms_per_frame"] = ms
     out["coverage"] = coverage(out, {
         **dyn, "Fokker-Planck shape_sd 0.3": track.FokkerPlanck.untrained(hpdm, pose_sd=POSE_SD)},
         jax.random.fold_in(k_run, 99))

@@ -73,6 +73,12 @@ def true_states(hpdm, sil) -> np.ndarray:
     return s
 
 
+def floor_errors(hpdm, s_true, seq) -> np.ndarray:
+    """Per-frame contour error (px) of the true states' instances: the model's own floor."""
+    oracle = track.shapes_of(hpdm, jnp.asarray(np.nan_to_num(s_true)))
+    return errors(np.asarray(oracle), seq)
+
+
 def errors(shapes, seq, closed: bool = False) -> np.ndarray:
     """Per-frame contour distance (px) of tracked shapes `(T, N, 2)` to the true outlines."""
     return eval.contour_errors(shapes, seq.contours, closed=closed, height=seq.frames.shape[1])

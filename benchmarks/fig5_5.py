@@ -77,9 +77,8 @@ def hybrid(model, dynamics, n: int, budget: int) -> track.Condensation:
 def sequence(key, hpdm, n_frames: int) -> dict:
     te = H.test_sequence(key, n_frames)
     s_true = H.true_states(hpdm, te["silhouettes"])
-    oracle = track.shapes_of(hpdm, jnp.asarray(np.nan_to_num(s_true)))
     te["s_true"] = s_true
-    te["floor"] = H.errors(np.asarray(oracle), te["seq"])
+    te["floor"] = H.floor_errors(hpdm, s_true, te["seq"])
     te["done"] = np.asarray(te["changes"]) + data.SUDDEN_FRAMES  # the change has completed
     return te
 

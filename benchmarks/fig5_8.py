@@ -132,8 +132,7 @@ def experiment(key, sz):
     for speed, n, step in (("moderate", sz["n_moderate"], 1), ("8x", sz["n_fast"], 8)):
         te = H.test_sequence(k_test, n, kind="typical", step=step)
         s_true = H.true_states(hpdm, te["silhouettes"])
-        oracle = track.shapes_of(hpdm, jnp.asarray(np.nan_to_num(s_true)))
-        floor = H.errors(np.asarray(oracle), te["seq"])
+        floor = H.floor_errors(hpdm, s_true, te["seq"])
         frames = jnp.asarray(te["frames"])
         res = {}
         r, spf = run_stochastic(hybrid, k_h, frames, H.initial_population(hpdm, s_true[0], n_h))

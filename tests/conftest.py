@@ -72,10 +72,11 @@ DATA = os.path.normpath(os.path.join(SHARED, "data"))
 
 @pytest.fixture
 def shared_data():
-    """Path to ../shared/data; skips (with the reason) when the checkout has none beside it."""
+    """Path to ../shared/data, the real landmark data the project is tested on. Its absence
+    is a broken set-up, so it fails the test (naming the folder) rather than skipping it."""
     if not os.path.isdir(DATA):
-        pytest.skip(f"these tests read the real landmark data in {DATA}, which this checkout "
-                    "lacks (it sits beside the project, never downloaded at run time)")
+        pytest.fail(f"these tests read the real landmark data in {DATA}, which must sit beside "
+                    "the project (it is never downloaded at run time)")
     return DATA
 
 

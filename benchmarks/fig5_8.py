@@ -12,6 +12,11 @@ of illustration only"): when a frame's fitness falls below `FITNESS_FAIL`, 2,000
 states around the last pose (shape parameters drawn from the training shapes) are scored and
 ASM is run from the best 8; the best result is kept and counted as a re-initialisation.
 
+Where the hybrid's time goes: one frame's pieces timed alone (preparing the edges, and the
+grey levels the ASM reads; the fitness of 50 and 150 particles; the refinement with at most
+4 and 8 iterations a particle), and its time per frame at budgets of 25, 50 and 100 ASM
+iterations (whole warm runs taking turns), which follows the budget.
+
 Reported per tracker and speed: failures (frames whose contour error is above
 `max(3 px, floor + 1 px)`, the floor being the model's own fit of the true silhouette, as in
 fig5_5; and how many separate failure episodes), the median error, re-initialisations
@@ -158,7 +163,61 @@ def experiment(key, sz):
     prep = jax.jit(lambda f: prepare_levels(f, 1, 1.0, jnp.float32(0.25), 24))
     out["prepare_ms"] = 1e3 * _common.time_call(prep, frames[0], repeats=15,
                                                 inner=5)["median_s"]
+    te = H.test_sequence(k_test, sz["n_moderate"], kind="typical")
+    s_true = H.true_states(hpdm, te["silhouettes"])
+    out["costs"] = costs(hpdm, markov, jnp.asarray(te["frames"]), s_true, sz, k_h)
     return out
+
+
+BUDGETS = (25, 50, 100)
+CAPS = (4, 8)
+
+
+def _ms(fn, *args) -> float:
+    return 1e3 * _common.time_call(fn, *args, repeats=15, inner=5)["median_s"]
+
+
+def costs(hpdm, markov, frames, s_true, sz, key) -> dict:
+    """Where the hybrid's time goes, piece by piece on one frame, and its time per frame
+    against its budget (whole warm runs of the moderate sequence): a cost that follows the
+    budget grows in proportion to it, whatever the shares."""
+    n_h, budget = sz["hybrid"]
+    hyb = track.hybrid_tracker(hpdm, markov, n_particles=n_h, budget=budget, closed=False,
+                               **fig5_5.LIKELIHOOD)
+    cond = fig5_5.condensation(hpdm, markov, sz["condensation"])
+    frame = frames[len(frames) // 2]
+    img = hyb._prepare(frame)
+    s0 = jnp.asarray(s_true[len(frames) // 2])
+    spread = jnp.concatenate([jnp.asarray(fig5_5.POSE_SD, jnp.float32),
+                              0.3 * jnp.asarray(hpdm.param_sd, jnp.float32)])
+    s = s0 + spread * jax.random.normal(key, (max(n_h, sz["condensation"]), s0.shape[0]))
+    pop = H.initial_population(hpdm, s0, n_h)
+    pop = track.Particles(s[:n_h], pop.s_prev, pop.patch)
+    fitness = jax.jit(lambda img, s: hyb._fitness(img, s)[0])
+    f = fitness(img, pop.s)
+    out = {"prepare_edges_ms": _ms(jax.jit(lambda x: cond._prepare(x)), frame),
+           "prepare_edges_grey_ms": _ms(jax.jit(lambda x: hyb._prepare(x)), frame),
+           f"fitness_{n_h}_ms": _ms(fitness, img, s[:n_h]),
+           f"fitness_{sz['condensation']}_ms": _ms(fitness, img, s[:sz["condensation"]])}
+    for cap in CAPS:
+        ref = track.ASMRefiner(budget, cap, hyb.refiner.options)
+        out[f"refinement_cap{cap}_ms"] = _ms(jax.jit(
+            lambda p, f, img, ref=ref: ref(None, hpdm, p, f, img)), pop, f, img)
+    init = H.initial_population(hpdm, s_true[0], n_h)
+    trackers = {b: track.hybrid_tracker(hpdm, markov, n_particles=n_h, budget=b, closed=False,
+                                        **fig5_5.LIKELIHOOD) for b in BUDGETS}
+    for trk in trackers.values():  # compile
+        jax.block_until_ready(trk.run(key, frames, init).modal_shape)
+    samples = {b: [] for b in BUDGETS}
+    for _ in range(fig5_5.TIMING_ROUNDS):  # taking turns, so the machine's drift falls alike
+        for b, trk in trackers.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(trk.run(key, frames, init).modal_shape)
+            samples[b].append(1e3 * (time.perf_counter() - t0) / frames.shape[0])
+    out["ms_per_frame_by_budget"] = {str(b): float(np.median(v)) for b, v in samples.items()}
+    return out
+
+
 
 
 def claims(res: dict, quick: bool) -> list[dict]:
@@ -248,9 +307,21 @@ def main():
     print(_common.table(rows, ["speed", "tracker", "failed frames", "failure episodes",
                                "median err px", "re-inits", "ms / frame"]))
     print(f"preparing a frame alone (every tracker does it once): {ex['prepare_ms']:.2f} ms")
+    c = ex["costs"]
+    (n_h, budget), n_c = sz["hybrid"], sz["condensation"]
+    print(f"one frame's pieces, ms (median of warm calls): preparing the edges "
+          f"{c['prepare_edges_ms']:.2f}, edges and grey levels (the hybrid's) "
+          f"{c['prepare_edges_grey_ms']:.2f}; the fitness of {n_h} particles "
+          f"{c[f'fitness_{n_h}_ms']:.2f}, of {n_c} {c[f'fitness_{n_c}_ms']:.2f}; {budget} ASM "
+          f"iterations over {n_h} particles (profiles of every particle, then the rounds) "
+          + ", ".join(f"max {cap} a particle {c[f'refinement_cap{cap}_ms']:.2f}"
+                      for cap in CAPS))
+    print("the hybrid's time per frame against its budget (ASM iterations a frame): "
+          + ", ".join(f"{b}: {v:.2f} ms" for b, v in c["ms_per_frame_by_budget"].items()))
     results = {sp: v["results"] for sp, v in payload["speeds"].items()}
     payload["claims"] = _claims.report(claims(results, args.quick))
     payload["prepare_ms"] = ex["prepare_ms"]
+    payload["costs"] = ex["costs"]
     payload.update({"seconds_total": time.perf_counter() - t0, "machine": _common.machine()})
     _common.write_json(args.json, payload)
     if args.plot:

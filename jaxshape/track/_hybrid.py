@@ -65,13 +65,17 @@ class ASMRefiner(eqx.Module):
 
     **Fields (all static):**
     - `budget`: ASM iterations shared out per frame (the thesis: 50).
-    - `max_per_particle`: the most any one particle gets (bounds the masked loop).
+    - `max_per_particle`: the most any one particle gets, and the most rounds a frame
+      runs. Each round has a fixed cost besides its lanes' work, so fewer, wider rounds are
+      cheaper: at the thesis's 50 iterations over 50 particles, 4 (13 lanes, 4 rounds)
+      costs about 0.7x the refinement of 8 (7 lanes, 8 rounds) on a CPU
+      (`benchmarks/fig5_8.py`); with fitness in `[0, 1]` a quota above 4 is rare.
     - `options`: the `ASMOptions` of each iteration (`n_iter` and `tol` are not used; its
       `closed`, `parts`, `n_samples`, `spacing` should match the tracker's fitness).
     """
 
     budget: int = eqx.field(static=True, default=50)
-    max_per_particle: int = eqx.field(static=True, default=8)
+    max_per_particle: int = eqx.field(static=True, default=4)
     options: ASMOptions = eqx.field(static=True, default=ASMOptions())
 
     def __check_init__(self):
@@ -144,7 +148,7 @@ def hybrid_tracker(
     n_particles: int = 50,
     *,
     budget: int = 50,
-    max_per_particle: int = 8,
+    max_per_particle: int = 4,
     asm_options: ASMOptions | None = None,
     **condensation,
 ):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -57,6 +58,25 @@ class TrackRecord(NamedTuple):
     seconds: float
 
 
+# Compiled once per model type and size: run op by op, each of these compiles (the first time)
+# and dispatches every primitive of the model's alignment and fitting separately, a hundred
+# small programs that cost seconds where the whole function is one.
+@eqx.filter_jit
+def _aligned_params(model, shapes):
+    return jax.vmap(lambda x: model.to_params(model.align(x)[0]))(shapes)
+
+
+@eqx.filter_jit
+def _fitted_state(model, points):
+    b, pose = model.fit_points(points)
+    return track.state_vector(pose, b)
+
+
+@eqx.filter_jit
+def _memberships(model, b):
+    return jax.vmap(model.membership)(b)
+
+
 def fit_hpdm(key, shapes, k: int = K_PATCHES, overlap: float = OVERLAP,
              variance: float = VARIANCE) -> models.HPDM:
     """The HPDM of the hand set-up: `models.HPDM.fit(key, shapes, k, overlap,
@@ -92,7 +112,7 @@ def parameter_runs(model, shapes, frame_index, min_length: int = 4) -> list[np.n
     shapes = jnp.asarray(shapes, jnp.float32)
     _check_one_frame_per_shape(shapes, frame_index)
     runs = consecutive_runs(frame_index, min_length)
-    b = np.asarray(jax.vmap(lambda x: model.to_params(model.align(x)[0]))(shapes))
+    b = np.asarray(_aligned_params(model, shapes))
     return [b[r] for r in runs]
 
 
@@ -121,8 +141,7 @@ def initial_state(model, landmarks) -> np.ndarray:
     if pts.shape != model.mean.shape or not bool(jnp.all(jnp.isfinite(pts))):
         raise ValueError(f"landmarks: expected finite points of shape {model.mean.shape}, got "
                          f"shape {pts.shape}")
-    b, pose = model.fit_points(pts)
-    return np.asarray(track.state_vector(pose, b))
+    return np.asarray(_fitted_state(model, pts))
 
 
 def initial_population(model, s0, n: int) -> track.Particles:
@@ -130,9 +149,7 @@ def initial_population(model, s0, n: int) -> track.Particles:
     patch of its shape when the model has patches."""
     n = check_positive_int(n, "n")
     s = jnp.broadcast_to(jnp.asarray(s0, jnp.float32), (n, np.shape(s0)[-1]))
-    if hasattr(model, "membership"):
-        return track.particles(s, jax.vmap(model.membership)(s[:, track.POSE_DIM:]))
-    return track.particles(s)
+    return track.particles(s, jax.vmap(model.membership)(s[:, track.POSE_DIM:]))
 
 
 def make_tracker(name: str, model, dynamics=None, *, n_particles: int = 100, budget: int = 50,
@@ -173,8 +190,7 @@ def run_tracker(name: str, key, model, frames, s0, dynamics=None, *, n_particles
         res = fit.asm_track(model, frames, track.pose_of(s0), s0[track.POSE_DIM:],
                             closed=closed)
         states = track.state_vector(res.pose, res.b)
-        patch = (jax.vmap(model.membership)(res.b) if hasattr(model, "membership")
-                 else jnp.full(frames.shape[:1], -1, jnp.int32))
+        patch = jax.vmap(model.membership)(res.b).astype(jnp.int32)
         out = (states, res.shape, res.fitness, patch)
     else:
         trk = make_tracker(name, model, dynamics, n_particles=n_particles, budget=budget,

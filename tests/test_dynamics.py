@@ -75,11 +75,12 @@ def test_transition_matrix_counts_pairs_within_sequences():
     c = np.asarray(tr.cumulative_matrix(t))
     np.testing.assert_allclose(c, np.cumsum(expect, axis=1), atol=1e-6)
     assert np.all(c[:, -1] == 1.0)
-    # state vectors (pose first) give the same matrix; so does an HPDM-like model
+    # state vectors (pose first) give the same matrix; so does fitting on the patches alone
     states = [np.concatenate([rng.normal(size=(len(s), 4)), s], axis=1) for s in seqs]
     np.testing.assert_allclose(tr.transition_matrix(p, states), t, atol=1e-6)
-    model = types.SimpleNamespace(patches=p)  # anything with HPDM's `patches`
-    np.testing.assert_allclose(tr.MarkovDynamics.fit(model, seqs).transition, t, atol=1e-6)
+    np.testing.assert_allclose(tr.MarkovDynamics.fit(p, seqs).transition, t, atol=1e-6)
+    with pytest.raises(ValueError, match="model with patches"):  # an object with a `patches`
+        tr.MarkovDynamics.fit(types.SimpleNamespace(patches=p), seqs)  # is not a patch model
 
 
 def soft_reference(p, x):

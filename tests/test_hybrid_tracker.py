@@ -166,3 +166,27 @@ def test_refiner_rejects_bad_settings():
         track.ASMRefiner(max_per_particle=-1)
     with pytest.raises(ValueError, match="options"):
         track.ASMRefiner(options={"n_iter": 3})
+
+
+def test_the_refiner_and_markov_dynamics_work_with_a_constraint_surface(pdm):
+    """Any model with patches (`models.AbstractPatchModel`) carries its particles' patches
+    through the refiner: with a constraint surface every refined particle's patch is the
+    surface's nearest patch of its refined shape (the protocol's `membership`), and a model
+    without patches gives -1."""
+    params = jax.random.uniform(jax.random.key(0), (60, 2), minval=-0.25, maxval=0.25)
+    cs = models.ConstraintSurface.fit(jax.random.key(1), jax.vmap(_blob)(params), k=4,
+                                      space="pca", variance=0.99)
+    assert isinstance(cs, models.AbstractPatchModel)
+    dyn = track.MarkovDynamics.fit(cs, [np.asarray(jax.vmap(cs.to_params)(
+        jax.vmap(_blob)(params)))], pose_sd=(1.0, 1.0, 0.01, 0.01))
+    pose = Similarity2D.create((80.0, 60.0), 1.0, 0.0)
+    frame = image.render_shape(jax.random.key(3), pose.apply(cs.from_params(
+        jnp.zeros(cs.n_params))), SIZE, blur=1.0)
+    s = jnp.broadcast_to(track.state_vector(pose, 0.5 * cs.param_sd), (6, 4 + cs.n_params))
+    parts = track.particles(s, jnp.zeros(6, jnp.int32))
+    opts = fit.ASMOptions(closed=True)
+    out = track.ASMRefiner(6, 2, opts)(None, cs, parts, jnp.ones(6), fit.prepare_image(frame))
+    expect = np.asarray(jax.vmap(cs.patches.nearest)(out.s[:, 4:]))
+    np.testing.assert_array_equal(np.asarray(out.patch), expect)
+    assert dyn.transition.shape == (cs.k, cs.k)  # its patches are the surface's
+    assert int(pdm.membership(jnp.zeros(pdm.n_params))) == -1

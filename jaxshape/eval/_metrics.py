@@ -13,7 +13,7 @@ from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_key, check_points, check_positive_float, check_positive_int
 from ..geometry import align_shapes
-from ..models import PDM, AbstractShapeModel, PolynomialPDM
+from ..models import PDM, AbstractShapeModel
 from ._nearest import nearest_neighbours
 
 
@@ -87,13 +87,10 @@ _align_tangent = jax.jit(lambda x, mean, w: align_shapes(x, mean, w, True))
 
 def global_space(model: AbstractShapeModel) -> PDM:
     """The global PCA space a model's specificity is measured in: the model itself for a
-    PDM, else the linear PDM it is built on (`model.pdm` or `model.global_pdm`)."""
-    if isinstance(model, PDM):
-        return model
-    for name in ("global_pdm", "pdm"):
-        space = getattr(model, name, None)
-        if isinstance(space, PDM):
-            return space
+    PDM, else the linear PDM it is built on (the protocol's `model.linear_space`)."""
+    space = model.linear_space
+    if space is not None:
+        return space
     raise ValueError(
         f"model: {type(model).__name__} has no global PCA space; pass space=PDM.fit(...)"
     )
@@ -193,12 +190,10 @@ def deviation_spectrum(model: AbstractShapeModel) -> np.ndarray:
 
     The linear PDM's eigenvalues (all of them, not only the retained modes); for a PRPDM the
     variance each regression level removes followed by the residual's eigenvalues. Models
-    with their own reparameterised space (the hybrid PDM) expose `eigenvalues` the same way.
+    with their own reparameterised space (the hybrid PDM) give theirs: the protocol's
+    `model.variance_spectrum`.
     """
-    if isinstance(model, PolynomialPDM):
-        levels = np.asarray(model.level_variance, np.float64)
-        return np.concatenate([levels, np.asarray(model.residual_eigenvalues, np.float64)])
-    eig = getattr(model, "eigenvalues", None)
+    eig = model.variance_spectrum
     if eig is None:
         raise ValueError(f"model: {type(model).__name__} exposes no variance spectrum")
     return np.asarray(eig, np.float64)

@@ -15,6 +15,7 @@ from ._kmeans import kmeans_plusplus as kmeans_plusplus
 from ._kmeans import soft_assign as soft_assign
 from ._mapping import HybridMapping as HybridMapping
 from ._nearest import NearestExample as NearestExample
+from ._patch_model import AbstractPatchModel as AbstractPatchModel
 from ._patches import Patches as Patches
 from ._pca import PCA as PCA
 from ._pca import pca as pca

@@ -13,7 +13,7 @@ import abc
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 from .._validation import as_float_array, check_finite, is_float32
 from ..geometry import AbstractSimilarity, align_shapes, estimate_similarity
@@ -44,9 +44,12 @@ def batch_to_params(model, shapes):
 class AbstractShapeModel(eqx.Module):
     """Base of every shape model.
 
-    Subclasses define `mean`, `n_params`, `to_params`, `from_params` and `constrain`; they
-    inherit `project`, `instance` and `residual_to_params`, and may override the latter with
-    something better than the generic version (hybrid models use Heap 1998, eq. 3.10).
+    Subclasses define `mean`, `n_params`, `param_sd`, `to_params`, `from_params` and
+    `constrain`; they inherit `project`, `instance` and `residual_to_params`, and may
+    override the latter with something better than the generic version (hybrid models use
+    Heap 1998, eq. 3.10). What downstream code may ask a model besides, with the defaults of
+    a model that has none: `alignment_weights` (None: uniform), `linear_space` (None),
+    `variance_spectrum` (None) and `membership` (`-1`: no patches).
     """
 
     mean: eqx.AbstractVar[Float[Array, "N d"]]
@@ -62,7 +65,25 @@ class AbstractShapeModel(eqx.Module):
     @property
     def alignment_weights(self) -> Float[Array, " N"] | None:
         """The landmark weights that put shapes into this model's frame (None: uniform)."""
-        return getattr(self, "weights", None)
+        return None
+
+    @property
+    def linear_space(self):
+        """The global linear PDM (shape space, `x = P b + x̄`) the model is built on, or
+        None: what specificity is measured in (`eval.global_space`)."""
+        return None
+
+    @property
+    def variance_spectrum(self) -> Float[Array, " K"] | None:
+        """The variance each parameter explains, largest first (`eval.deviation_spectrum`),
+        or None for a model without one."""
+        return None
+
+    def membership(self, b: Float[Array, " t"]) -> Int[Array, ""]:
+        """The patch `b` belongs to, for patch-to-patch dynamics: `-1` for a model without
+        patches (`AbstractPatchModel` overrides it)."""
+        del b
+        return jnp.int32(-1)
 
     def align(self, points: Float[Array, "N d"]) -> tuple[Float[Array, "N d"], AbstractSimilarity]:
         """Put an image-frame shape into the model frame as the training shapes were put:

@@ -9,16 +9,17 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_key, check_positive_float, check_positive_int
-from ._base import AbstractShapeModel, batch_to_params
+from ._base import batch_to_params
 from ._hpdm import _eig_desc, _local_pcas
 from ._kmeans import kmeans
+from ._patch_model import AbstractPatchModel
 from ._patches import Patches
 from ._pdm import PDM, check_variance_fraction, prepare_shapes
 
 SPACES = ("shape", "pca")
 
 
-class ConstraintSurface(AbstractShapeModel):
+class ConstraintSurface(AbstractPatchModel):
     """A constraint surface: C. Bregler & S. Omohundro, *Surface learning with applications
     to lip-reading*, NIPS 6 (1994), as Heap (1998) §2.2.2 describes it.
 
@@ -112,31 +113,6 @@ class ConstraintSurface(AbstractShapeModel):
         width2 = jnp.sum(jnp.where(near, d2, 0.0), axis=1) / n.astype(d2.dtype)
         return cls(mean=global_pdm.mean, global_pdm=global_pdm, patches=patches,
                    width2=jnp.maximum(width2, 1e-12), space=space)
-
-    @property
-    def k(self) -> int:
-        return self.patches.k
-
-    @property
-    def n_params(self) -> int:
-        return self.global_pdm.n_params
-
-    @property
-    def param_sd(self):
-        return self.global_pdm.sd
-
-    @property
-    def alignment_weights(self):
-        return self.global_pdm.weights
-
-    def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
-        return self.global_pdm.to_params(x)
-
-    def from_params(self, b: Float[Array, " t"]) -> Float[Array, "N d"]:
-        return self.global_pdm.from_params(b)
-
-    def residual_to_params(self, x, dx):
-        return self.global_pdm.residual_to_params(x, dx)
 
     def log_influence(self, b: Float[Array, " t"]) -> Float[Array, " k"]:
         d2 = jnp.sum((b[None, :] - self.patches.exemplar) ** 2, axis=1)

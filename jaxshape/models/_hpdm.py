@@ -11,8 +11,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_key, check_positive_float, check_positive_int
-from ._base import AbstractShapeModel, batch_to_params
+from ._base import batch_to_params
 from ._kmeans import kmeans
+from ._patch_model import AbstractPatchModel
 from ._patches import Patches
 from ._pdm import PDM, check_variance_fraction, prepare_shapes
 
@@ -20,17 +21,29 @@ METHODS = ("nearest", "gaussian", "exact", "exact_union")
 PATCH_LEARNERS = ("kmeans", "gmm")
 
 
+# These are jitted (compiled once per size) rather than run op by op, where every slice and
+# reduction would compile and dispatch on its own.
+@jax.jit
 def _eig_desc(cov):
     """Eigen-decomposition of a batch of symmetric matrices, largest first."""
     vals, vecs = jnp.linalg.eigh(cov)
     return jnp.clip(vals[..., ::-1], 0.0, None), vecs[..., ::-1]
 
 
-def _patch_dims(vals, fraction):
+@functools.partial(jax.jit, static_argnames=("fraction",))
+def _patch_dims(vals, fraction: float):
     """`t_i`: the fewest local modes holding `fraction` of each patch's variance (>= 1)."""
     total = jnp.maximum(jnp.sum(vals, axis=-1, keepdims=True), 1e-30)
     cum = jnp.cumsum(vals, axis=-1) / total
     return jnp.clip(jnp.sum(cum < fraction - 1e-7, axis=-1) + 1, 1, vals.shape[-1])
+
+
+@functools.partial(jax.jit, static_argnames=("s",))
+def _truncated(vals, vecs, dims, s: int):
+    """Each patch's first `dims` modes, zero-padded to `s`: `(axes, variances, mask)`."""
+    mask = jnp.arange(s)[None, :] < dims[:, None]
+    axes = jnp.where(mask[:, None, :], vecs[:, :, :s], 0.0)
+    return axes, jnp.where(mask, vals[:, :s], 0.0), mask
 
 
 def stack_patches(origin, cov, exemplar, size, fraction: float, max_dim: int | None = None):
@@ -40,11 +53,11 @@ def stack_patches(origin, cov, exemplar, size, fraction: float, max_dim: int | N
     vals, vecs = _eig_desc(cov)
     dims = _patch_dims(vals, fraction)
     s = int(jnp.max(dims)) if max_dim is None else int(max_dim)
-    mask = jnp.arange(s)[None, :] < dims[:, None]
+    axes, variances, mask = _truncated(vals, vecs, dims, s)
     return Patches(
         origin=origin,
-        axes=jnp.where(mask[:, None, :], vecs[:, :, :s], 0.0),
-        variances=jnp.where(mask, vals[:, :s], 0.0),
+        axes=axes,
+        variances=variances,
         mask=mask,
         exemplar=exemplar,
         size=jnp.asarray(size, jnp.int32),
@@ -69,7 +82,7 @@ def _local_pcas(b, centres, labels, overlap, k: int):
     return origin, cov, n
 
 
-class HPDM(AbstractShapeModel):
+class HPDM(AbstractPatchModel):
     """The Hierarchical Point Distribution Model (Heap 1998, §4.3).
 
     Two levels: a global PCA, exactly a linear PDM, reduces shapes to `b` in its
@@ -183,37 +196,6 @@ class HPDM(AbstractShapeModel):
         return cls(mean=global_pdm.mean, global_pdm=global_pdm, patches=patches, method=method,
                    radius=radius)
 
-    @property
-    def k(self) -> int:
-        return self.patches.k
-
-    @property
-    def n_params(self) -> int:
-        return self.global_pdm.n_params
-
-    @property
-    def param_sd(self) -> Float[Array, " t"]:
-        return self.global_pdm.sd
-
-    @property
-    def alignment_weights(self):
-        return self.global_pdm.weights
-
-    @property
-    def eigenvalues(self):
-        return self.global_pdm.eigenvalues
-
-    def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
-        """`b = Pᵀ(x - x̄)` (eq 4.2)."""
-        return self.global_pdm.to_params(x)
-
-    def from_params(self, b: Float[Array, " t"]) -> Float[Array, "N d"]:
-        """`x = P b + x̄` (eq 4.7)."""
-        return self.global_pdm.from_params(b)
-
-    def residual_to_params(self, x, dx):
-        return self.global_pdm.residual_to_params(x, dx)
-
     def constrain(self, b: Float[Array, " t"], method: str | None = None) -> Float[Array, " t"]:
         """The stage-two constraint; `method` overrides the model's default."""
         method = self.method if method is None else method
@@ -233,10 +215,6 @@ class HPDM(AbstractShapeModel):
             raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
         return HPDM(self.mean, self.global_pdm, self.patches, method, self.radius, self.cutoff)
 
-    def membership(self, b: Float[Array, " t"], soft: bool = False):
-        """The patch a point belongs to (hard: nearest origin) or its soft membership
-        (normalised Gaussian influences), for the Markov dynamics of Chapter 5."""
-        return self.patches.soft_membership(b) if soft else self.patches.nearest(b)
 
     def traverse(self, mode: int, values, n_inner: int = 5) -> Float[Array, "n t"]:
         """A shape-space traversal (§4.4.1, Fig 4.11): global parameter `mode` stepped

@@ -121,6 +121,14 @@ class HybridPDM(AbstractShapeModel):
         of deviation the reparameterisation removes (§3.4.1, Fig 3.6)."""
         return self.linear.eigenvalues
 
+    @property
+    def variance_spectrum(self) -> Float[Array, " K"]:
+        return self.linear.eigenvalues
+
+    @property
+    def alignment_weights(self):
+        return self.weights
+
     def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
         check_shape(x, self.mean.shape, "x", "one model-frame shape of ")
         return self.linear.to_params(self.mapping.forward(x))

@@ -51,6 +51,10 @@ class NearestExample(AbstractShapeModel):
     def param_sd(self) -> Float[Array, " D"]:
         return jnp.std(self.examples, axis=0)
 
+    @property
+    def alignment_weights(self):
+        return self.weights
+
     def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " D"]:
         check_shape(x, self.mean.shape, "x", "one model-frame shape of ")
         return (x - self.mean).reshape(-1)

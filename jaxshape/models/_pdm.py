@@ -154,6 +154,18 @@ class PDM(AbstractShapeModel):
     def param_sd(self) -> Float[Array, " t"]:
         return self.sd
 
+    @property
+    def alignment_weights(self):
+        return self.weights
+
+    @property
+    def linear_space(self) -> PDM:
+        return self
+
+    @property
+    def variance_spectrum(self) -> Float[Array, " K"]:
+        return self.eigenvalues
+
     def to_params(self, x: Float[Array, "N d"]) -> Float[Array, " t"]:
         """`b = Pᵀ (x - x̄)`: the least-squares parameters of a model-frame shape."""
         check_shape(x, self.mean.shape, "x", "one model-frame shape of ")

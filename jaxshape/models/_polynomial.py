@@ -161,6 +161,15 @@ class PolynomialPDM(AbstractShapeModel):
         return self.pdm.weights
 
     @property
+    def linear_space(self):
+        return self.pdm
+
+    @property
+    def variance_spectrum(self) -> Float[Array, " K"]:
+        """The variance each regression level removes, then the residual's eigenvalues."""
+        return jnp.concatenate([self.level_variance, self.residual_eigenvalues])
+
+    @property
     def param_sd(self) -> Float[Array, " M"]:
         return self.level_sd
 

@@ -409,10 +409,7 @@ class Condensation(eqx.Module):
         if self.constrain:
             b = self._constrain_b(b).astype(jnp.float32)
         s = jnp.concatenate([translation, log_s[:, None], theta[:, None], b], axis=-1)
-        if hasattr(self.model, "membership"):
-            patch = jax.vmap(self.model.membership)(b).astype(jnp.int32)
-        else:
-            patch = jnp.full((p,), -1, jnp.int32)
+        patch = jax.vmap(self.model.membership)(b).astype(jnp.int32)
         return Particles(s, s, patch)
 
     # ---- public -----------------------------------------------------------------------------

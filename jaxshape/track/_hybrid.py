@@ -119,9 +119,7 @@ class ASMRefiner(eqx.Module):
 
         _, state = lax.while_loop(cond, body, (counts, state))
         s = state_vector(state.pose, state.b)
-        patch = particles.patch
-        if hasattr(model, "membership"):
-            patch = jax.vmap(model.membership)(s[:, POSE_DIM:]).astype(jnp.int32)
+        patch = jax.vmap(model.membership)(s[:, POSE_DIM:]).astype(jnp.int32)
         return Particles(s, particles.s_prev, patch)
 
 

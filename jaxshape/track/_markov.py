@@ -31,7 +31,7 @@ from .._validation import (
     check_positive_float,
     check_positive_int,
 )
-from ..models._patches import Patches
+from ..models import AbstractPatchModel, Patches
 from ._fokker_planck import check_pose_sd
 from ._hmm import baum_welch
 from ._sequences import check_sequences, stack_pairs
@@ -45,10 +45,10 @@ _LANDING_RADIUS = 2.0  # s.d.: `landing="nearest"` lands in the destination's ±
 def _patches_of(model, name: str = "hpdm") -> Patches:
     if isinstance(model, Patches):
         return model
-    patches = getattr(model, "patches", None)
-    if isinstance(patches, Patches):
-        return patches
-    raise ValueError(f"{name}: expected an HPDM (or its Patches), got {type(model).__name__}")
+    if isinstance(model, AbstractPatchModel):
+        return model.patches
+    raise ValueError(f"{name}: expected a model with patches (an HPDM or a constraint surface) "
+                     f"or its Patches, got {type(model).__name__}")
 
 
 def _shape_sequences(sequences, patches: Patches, name: str = "sequences") -> list[Array]:

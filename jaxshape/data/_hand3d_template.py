@@ -31,7 +31,7 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from .._validation import check_positive_int
-from ..mesh._topology import SimplexTopology, simplex_sphere
+from ..mesh import SimplexTopology, simplex_sphere
 from ._hand3d import (
     _DEFAULT_CENTRE,
     _DEFAULT_SCALE,

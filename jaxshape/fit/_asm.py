@@ -64,24 +64,22 @@ from .._validation import (
 )
 from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
 from ..image import PackedImage
-from ..image._evidence import (
-    _edge_image,
-    _gaussian_taps,
-    _smooth_axis,
-    edges_from_profiles,
-)
-from ..image._fitness import compiled_fitness
-from ..image._peaks import check_polarity as _check_polarity
-from ..image._profiles import (
-    _pack,
+from ..image.internal import (
     check_image,
+    check_polarity,
+    compiled_fitness,
+    edge_strength_image,
+    edges_from_profiles,
+    gaussian_taps,
     half_length,
     margin_for,
+    pack,
     profiles_along,
+    pyramid_levels,
+    smooth_axis,
 )
-from ..image._pyramid import pyramid_levels
 from ..models import AbstractShapeModel
-from ..models._base import check_params
+from ..models.internal import check_params
 
 WEIGHTINGS = ("none", "weighted", "directional")
 SHAPE_UPDATES = ("exact", "diagonal")
@@ -131,7 +129,7 @@ class ASMOptions:
             raise ValueError(
                 f"shape_update: expected one of {SHAPE_UPDATES}, got {self.shape_update!r}"
             )
-        _check_polarity(self.polarity)
+        check_polarity(self.polarity)
         check_positive_float(self.tol, "tol", allow_zero=True)
         check_positive_float(self.min_strength, "min_strength", allow_zero=True)
         object.__setattr__(self, "n_samples", n)
@@ -157,8 +155,8 @@ class ASMImage(eqx.Module):
 def _smooth(image, sigma: float):
     if sigma <= 0:
         return image
-    taps = _gaussian_taps(sigma)
-    return _smooth_axis(_smooth_axis(image, taps, 0), taps, 1)
+    taps = gaussian_taps(sigma)
+    return smooth_axis(smooth_axis(image, taps, 0), taps, 1)
 
 
 def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int, *,
@@ -171,8 +169,8 @@ def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int,
     for level in pyramid_levels(image, levels):
         smooth = _smooth(level, sigma)
         if grey:
-            greys.append(_pack(smooth, margin))
-        edges.append(_pack(_edge_image(smooth, full_strength, sigma=0.0), margin))
+            greys.append(pack(smooth, margin))
+        edges.append(pack(edge_strength_image(smooth, full_strength, sigma=0.0), margin))
     return ASMImage(tuple(greys), tuple(edges))
 
 

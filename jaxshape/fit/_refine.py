@@ -52,17 +52,18 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .._validation import check_positive_float, check_positive_int
 from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
-from ..image._evidence import _strongest_edges, edge_image
-from ..image._fitness import _fitness_impl
-from ..image._profiles import (
+from ..image.internal import (
     PackedImage,
     as_packed,
     check_image,
+    edge_image,
+    fitness_impl,
     half_length,
     margin_for,
+    strongest_edges_packed,
 )
 from ..models import AbstractShapeModel
-from ..models._base import check_params
+from ..models.internal import check_params
 
 _SOLVERS = {"fitness": ("bfgs", "nonlinear_cg"),
             "least_squares": ("levenberg_marquardt", "gauss_newton")}
@@ -135,7 +136,7 @@ def _scales(model, y, prior):
 def _fitness_energy(y, model, edges, sigma, temperature, prior, opts):
     r"""$E(y) = -F_\tau(\mathbf{X}(y)) + \frac{\text{prior}}{2N\sigma^2}|z|^2$ (packed edges)."""
     x = _instance(model, y)
-    f = _fitness_impl(edges, x, sigma, temperature, closed=opts.closed,
+    f = fitness_impl(edges, x, sigma, temperature, closed=opts.closed,
                       n_samples=opts.n_samples, spacing=opts.spacing, smooth=True,
                       parts=opts.parts)
     return -f + 0.5 * prior * jnp.sum(y[4:] ** 2) / (x.shape[0] * sigma * sigma)
@@ -211,7 +212,7 @@ def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts
     def ls_round(y, _):
         x = _instance(model, y)
         normals = contour_normals(x, opts.closed, opts.parts)  # fixed for the round: point-to-line
-        ev = _strongest_edges(grey, x, normals, opts.n_samples, opts.spacing,
+        ev = strongest_edges_packed(grey, x, normals, opts.n_samples, opts.spacing,
                               jnp.float32(0.0), polarity=0)
         w = jnp.minimum(ev.weight / (_FULL_STRENGTH * opts.spacing), 1.0)
         targets = x + ev.movement
@@ -245,7 +246,7 @@ def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts
     (y, steps, ok, energy), _ = jax.lax.scan(round_, init, blurred, length=opts.n_outer)
     pose, b = _split(model, y)
     shape = _instance(model, y)
-    fit = _fitness_impl(edges, shape, sigma, 1.0, closed=opts.closed, n_samples=opts.n_samples,
+    fit = fitness_impl(edges, shape, sigma, 1.0, closed=opts.closed, n_samples=opts.n_samples,
                         spacing=opts.spacing, smooth=False, parts=opts.parts)
     return RefineResult(pose, b, shape, fit, energy, steps, ok)
 

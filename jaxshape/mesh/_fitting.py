@@ -34,10 +34,15 @@ from .._validation import (
     check_positive_float,
     is_tracer,
 )
-from ..image._peaks import check_polarity as _check_polarity
-from ..image._peaks import peak_changes
-from ..image._profiles import profile_offsets, profile_points
-from ..image._volume import _pack_volume, _sample_packed, check_volume
+from ..image.internal import (
+    check_polarity,
+    check_volume,
+    pack_volume,
+    peak_changes,
+    profile_offsets,
+    profile_points,
+    sample_packed_volume,
+)
 from ._simplex import _angles_jit, _check_mesh_points, _internal_force, _step
 from ._topology import SimplexTopology, vertex_normals
 
@@ -98,7 +103,7 @@ class FitOptions(eqx.Module):
         check_positive_float(self.spacing, "spacing")
         check_positive_float(self.min_strength, "min_strength", allow_zero=True)
         check_positive_float(self.max_step, "max_step")
-        _check_polarity(self.polarity)
+        check_polarity(self.polarity)
         k = self.n_samples
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 3 or k % 2 == 0:
             raise ValueError(f"n_samples: expected an odd integer >= 3, got {k!r}")
@@ -132,9 +137,9 @@ class FitResult(eqx.Module):
 def _image_force(
     quads, shape, points, normals, spacing, min_strength, beta, n_samples, polarity
 ):
-    """`β t_i n_i` from the volume packed by `_pack_volume` (of static `shape`)."""
+    """`β t_i n_i` from the volume packed by `pack_volume` (of static `shape`)."""
     samples = profile_points(points, normals, profile_offsets(n_samples, spacing))
-    profiles = _sample_packed(quads, shape, samples)  # (K, V)
+    profiles = sample_packed_volume(quads, shape, samples)  # (K, V)
     edges = peak_changes(profiles, spacing, min_strength, polarity)
     return beta * edges.distance[:, None] * normals
 
@@ -214,7 +219,7 @@ def image_forces(
     )
     normals = _normals_jit(points, neighbours)
     return _image_force_jit(
-        _pack_volume(volume), tuple(volume.shape), points, normals,
+        pack_volume(volume), tuple(volume.shape), points, normals,
         jnp.float32(opts.spacing), jnp.float32(opts.min_strength), jnp.float32(opts.beta),
         opts.n_samples, opts.polarity,
     )
@@ -348,7 +353,7 @@ def fit_simplex_mesh(
         (its[2], True, False, flat),
     )
     # Packed once per fit for the image stages.
-    quads = _pack_volume(volume) if its[1] + its[2] > 0 else None
+    quads = pack_volume(volume) if its[1] + its[2] > 0 else None
     unused = jnp.zeros((1, 4), volume.dtype)
     shape = tuple(int(n) for n in volume.shape)
     p, p_prev = initial, initial

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validation import Checked, check_points
-from ..image._render import _SUPERSAMPLE, _clutter, _fill, check_canvas, finish_canvas
+from ..image.internal import SUPERSAMPLE, check_canvas, draw_clutter, fill_polygons, finish_canvas
 from ._camera import check_views
 from ._topology import SimplexTopology
 
@@ -27,16 +27,16 @@ def _render(points, topology, views, shape, background, foreground, blur, noise,
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(int(seed))
-    canvas = np.full((height * _SUPERSAMPLE, width * _SUPERSAMPLE), float(background),
+    canvas = np.full((height * SUPERSAMPLE, width * SUPERSAMPLE), float(background),
                      np.float32)
-    _clutter(rng, canvas, clutter, (height, width))
+    draw_clutter(rng, canvas, clutter, (height, width))
     tris = np.asarray(topology.triangles)
     for view in views:
         image_pts = np.asarray(view.project(pts), np.float64)
         polygons = list(image_pts[tris])
         # One polygon per call: fillPoly alternates the fill where polygons overlap.
         for poly in polygons:
-            _fill(canvas, [poly], float(foreground), closed=True)
+            fill_polygons(canvas, [poly], float(foreground), closed=True)
     return finish_canvas(canvas, (height, width), blur, noise, rng)
 
 

@@ -43,9 +43,7 @@ from .._validation import (
     check_positive_int,
 )
 from ..geometry import Similarity3D
-from ..image._evidence import _strongest_edges
-from ..image._peaks import check_polarity as _check_polarity
-from ..image._profiles import _pack, check_image
+from ..image.internal import check_image, check_polarity, pack, strongest_edges_packed
 from ..models import AbstractShapeModel
 from ._camera import View, boundary_vertices, check_views
 from ._occlusion import occluded_vertices
@@ -91,7 +89,7 @@ class Track3DOptions:
     def __post_init__(self):
         n = check_positive_int(self.n_samples, "n_samples", minimum=3)
         spacing = check_positive_float(self.spacing, "spacing")
-        _check_polarity(self.polarity)
+        check_polarity(self.polarity)
         strength = check_positive_float(self.min_strength, "min_strength", allow_zero=True)
         angle = check_positive_float(self.max_angle_deg, "max_angle_deg")
         if angle > 90.0:
@@ -183,7 +181,7 @@ def _view_evidence(packed, X, normals, view: View, faces, opts: Track3DOptions,
     n2 = view.project_vectors(normals)
     length = jnp.linalg.norm(n2, axis=-1, keepdims=True)
     n2 = jnp.where(length > 0, n2 / jnp.where(length > 0, length, 1.0), 0.0)
-    edges = _strongest_edges(packed, view.project(X), n2, opts.n_samples, opts.spacing,
+    edges = strongest_edges_packed(packed, view.project(X), n2, opts.n_samples, opts.spacing,
                              jnp.float32(opts.min_strength), polarity=opts.polarity)
     ok = boundary & (length[:, 0] > 0)
     if opts.occlusion:
@@ -239,7 +237,7 @@ def step_frame(model, topology, views, image, state: Track3DState, opts: Track3D
     """`opts.n_iter` iterations on one `(H, W)` frame: `(state', n_evidence)`. Pure.
     `flags`: optional traced `(directional, fixed_scale)` overriding `opts`'."""
     flags = _flags(opts, flags)
-    packed = _pack(image.astype(jnp.float32), 1)
+    packed = pack(image.astype(jnp.float32), 1)
     if opts.n_iter == 1:
         return _iteration(model, topology, views, packed, state, opts, flags)
 

@@ -55,10 +55,9 @@ from .._validation import (
     check_positive_float,
     check_positive_int,
 )
-from ..fit._asm import ASMImage, prepare_levels
+from ..fit import ASMImage, prepare_levels
 from ..geometry import check_parts
-from ..image._fitness import compiled_fitness
-from ..image._profiles import check_profile_args, half_length, margin_for
+from ..image.internal import check_profile_args, compiled_fitness, half_length, margin_for
 from ..models import AbstractShapeModel
 from ._resample import _IMPLS, RESAMPLERS, _ess, _normalise
 from ._state import POSE_DIM, AbstractDynamics, Particles, shapes_of

@@ -48,12 +48,16 @@ def train(key, n_frames: int, k: int = K_PATCHES) -> dict:
             "n_shapes": int(len(hs.shapes)), "seconds_data": t1 - t0, "seconds_fit": t2 - t1}
 
 
-def test_sequence(key, n_frames: int, *, kind: str = "test", step: int = 1) -> dict:
+def test_sequence(key, n_frames: int, *, kind: str = "test", step: int = 1,
+                  jump: float = 1.0) -> dict:
     """An unseen sequence: `kind="test"` the §5.4 one (a sudden change about every 30
-    frames), `"typical"` a continuous gesture walk (§5.5's 'typical hand movement');
-    `step=8` the 8x-speed version (every eighth frame)."""
-    make = data.hand_test_sequence if kind == "test" else data.hand_training_sequence
-    seq = make(key, n_frames, step=step)
+    frames; `jump` < 1 makes each that fraction of the full discontinuity), `"typical"` a
+    continuous gesture walk (§5.5's 'typical hand movement'); `step=8` the 8x-speed
+    version (every eighth frame)."""
+    if kind == "test":
+        seq = data.hand_test_sequence(key, n_frames, step=step, jump=jump)
+    else:
+        seq = data.hand_training_sequence(key, n_frames, step=step)
     frames = np.asarray(seq.frames, np.float32) / 255.0
     sil = data.hand_shape_set(seq, N_LANDMARKS).silhouettes
     return {"seq": seq, "frames": frames, "silhouettes": sil, "changes": np.asarray(seq.changes)}

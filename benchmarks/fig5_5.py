@@ -74,8 +74,8 @@ def hybrid(model, dynamics, n: int, budget: int) -> track.Condensation:
     return track.hybrid_tracker(model, dynamics, n, budget=budget, closed=False, **LIKELIHOOD)
 
 
-def sequence(key, hpdm, n_frames: int) -> dict:
-    te = H.test_sequence(key, n_frames)
+def sequence(key, hpdm, n_frames: int, jump: float = 1.0) -> dict:
+    te = H.test_sequence(key, n_frames, jump=jump)
     s_true = H.true_states(hpdm, te["silhouettes"])
     te["s_true"] = s_true
     te["floor"] = H.floor_errors(hpdm, s_true, te["seq"])
@@ -358,6 +358,17 @@ def summary_rows(pool: dict) -> list[list]:
     return rows
 
 
+def recovery_claim(text: str, markov, fokker_planck, tested: bool, note: str) -> dict:
+    """Markov recovers in fewer frames than Fokker-Planck: held when the paired
+    difference's 95% interval is below 0."""
+    d = _claims.paired_interval(markov, fokker_planck)
+    return _claims.claim(
+        text, "Markov quickly back to full fitness, Fokker-Planck only partly", d[0],
+        interval=d[1:], held=d[2] < 0, tested=tested,
+        note=f"mean paired difference in frames to recover (Markov - Fokker-Planck; held if "
+             f"the interval is below 0); {note}")
+
+
 def claims(pool: dict, n_keys: int, quick: bool) -> list[dict]:
     """The thesis's Fig 5.5 claims from the pooled numbers (see the module docstring)."""
     n_changes = len(pool["Markov"]["recovery_frames"])
@@ -377,14 +388,10 @@ def claims(pool: dict, n_keys: int, quick: bool) -> list[dict]:
                 continue
             mk = pool[name]
             label = f"{name} (eq 5.4)" if markov == "Markov" else name
-            d = _claims.paired_interval(mk["recovery_frames"], fp["recovery_frames"])
-            out.append(_claims.claim(
+            out.append(recovery_claim(
                 f"{label} recovers from a sudden change in fewer frames than "
-                f"{prefix}untrained Fokker-Planck",
-                "Markov quickly back to full fitness, Fokker-Planck only partly", d[0],
-                interval=d[1:], held=d[2] < 0, tested=tested,
-                note=f"mean paired difference in frames to recover (Markov - Fokker-Planck; "
-                     f"held if the interval is below 0); {size}"))
+                f"{prefix}untrained Fokker-Planck", mk["recovery_frames"],
+                fp["recovery_frames"], tested, size))
             b = _claims.paired_interval(mk["error_between_px"], fp["error_between_px"])
             out.append(_claims.claim(
                 f"{label} as precise as {prefix}Fokker-Planck between changes",
@@ -437,12 +444,17 @@ def plot(path, ex):
     plt.close(fig)
 
 
-def main():
-    p = _common.parser(__doc__.splitlines()[0])
+def keyed_args(doc: str, sizes_of) -> tuple:
+    """The command line of a benchmark run over many keys: `(args, sizes, n_keys)`."""
+    p = _common.parser(doc.splitlines()[0])
     p.add_argument("--keys", type=int, help="keys (training + test sequence pairs)")
     args = p.parse_args()
-    sz = sizes(args.quick)
-    n_keys = args.keys or sz["n_keys"]
+    sz = sizes_of(args.quick)
+    return args, sz, args.keys or sz["n_keys"]
+
+
+def main():
+    args, sz, n_keys = keyed_args(__doc__, sizes)
     t0 = time.perf_counter()
     noise, keys = experiment(jax.random.key(args.seed), sz, n_keys)
     pool = pooled(keys)

@@ -264,6 +264,16 @@ def test_table_rows(tmp_path):
     assert all("--quick, cpu" in r for r in table.rows(str(tmp_path)) if "fig4_13" in r)
 
 
+def test_readme_summary_counts_the_verdicts_and_lists_what_failed(tmp_path):
+    write(tmp_path / "fig4_13.json", claims_payload())
+    text = table.verdicts(str(tmp_path))
+    assert text.startswith(table.BEGIN_README) and text.endswith(table.END_README)
+    assert "1 hold, 1 do not and 0 were not tested" in text
+    assert "- fig4_13 (1 of 2): a \\| b (thesis < 1%; measured n/a)" in text
+    assert "HPDM specificity" not in text  # a claim held is counted, not listed
+    assert "fig3_6" in text.split("Not held")[0]  # named among the scripts not run
+
+
 def test_table_splice_and_check(tmp_path):
     results = tmp_path / "results"
     results.mkdir()

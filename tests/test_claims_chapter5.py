@@ -19,9 +19,10 @@ def bench():
         import fig5_5
         import fig5_6
         import fig5_8
+        import jump_sweep
     finally:
         sys.path.remove(BENCHMARKS)
-    return fig5_5, fig5_6, fig5_8
+    return fig5_5, fig5_6, fig5_8, jump_sweep
 
 
 def _tracker(recovery, between, recovered, ms=1.0, n=24):
@@ -103,3 +104,20 @@ def test_fig5_8_verdicts_follow_the_numbers(bench):
     bad = {"moderate": _speed(60, 50, 44.0, 4.0, 0, 0), "8x": _speed(30, 20, 44.0, 4.0, 6, 2)}
     assert {c["verdict"] for c in fig5_8.claims(bad, False)} == {"not held"}
     assert {c["verdict"] for c in fig5_8.claims(good, True)} == {"not tested"}
+
+
+def test_jump_sweep_verdicts_follow_the_numbers(bench):
+    """One claim per change size and Markov variant; Markov faster at the full change and
+    slower at a small one gives "held" there and "not held" here."""
+    jump_sweep = bench[3]
+
+    def size(markov, fp):
+        return {"jumps": [0.5] * 24, "trackers": {
+            "Fokker-Planck": _tracker(fp, 1.5, True), "Markov": _tracker(markov, 1.5, True),
+            "Markov + jump pose": _tracker(markov, 1.5, True)}}
+
+    pool = {0.25: size(9.0, 3.0), 1.0: size(3.0, 11.0)}
+    v = [c["verdict"] for c in jump_sweep.claims(pool, 10, False)]
+    assert v == ["not held", "not held", "held", "held"]
+    assert {c["verdict"] for c in jump_sweep.claims(pool, 3, False)} == {"not tested"}
+    assert {c["verdict"] for c in jump_sweep.claims(pool, 10, True)} == {"not tested"}

@@ -149,6 +149,26 @@ def test_test_sequence_changes_suddenly_about_every_30_frames():
         assert jump > 5 * typical  # the silhouette jumps across the change
 
 
+def test_partial_changes_go_that_fraction_of_the_way():
+    """`jump=0.5`: every other change goes half-way to the partner gesture (from "open" to
+    "together", whose abduction is 0, the abduction halves exactly), the next one back."""
+    seq = next(s for s in (data.hand_test_sequence(jax.random.key(k), 100, jump=0.5)
+                           for k in range(8)) if s.labels[0] == "open")
+    assert len(seq.changes) >= 3
+    assert all(seq.phase[c] == "sudden" for c in seq.changes)
+    out, back = seq.changes[0::2], seq.changes[1::2]
+    for c in out[out + data.SUDDEN_FRAMES < 100]:
+        np.testing.assert_allclose(seq.poses[c + data.SUDDEN_FRAMES - 1, 0:4],
+                                   0.5 * seq.poses[c - 1, 0:4], atol=1e-12)
+    for c in back[back + data.SUDDEN_FRAMES < 100]:  # back to a fresh "open" keyframe
+        after = seq.poses[c + data.SUDDEN_FRAMES - 1, 0:4]
+        assert np.all(np.abs(after) > 1.5 * np.abs(seq.poses[c - 1, 0:4]))
+    with pytest.raises(ValueError, match="jump"):
+        data.hand_test_sequence(jax.random.key(0), 10, jump=1.5)
+    with pytest.raises(ValueError, match="fraction"):
+        data.hand_sequence(jax.random.key(0), [data.GestureStep("open", 1, 4, False, 0.0)], 3)
+
+
 def test_clutter_and_noise_keep_the_silhouette():
     seq = data.hand_training_sequence(jax.random.key(9), 6, noise=0.04, clutter=12)
     clean = data.hand_training_sequence(jax.random.key(9), 6)

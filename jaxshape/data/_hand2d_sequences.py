@@ -71,12 +71,15 @@ _THUMB_JITTER = _d(4.0)
 
 class GestureStep(NamedTuple):
     """Move to `gesture` in `transition` frames, then hold it `hold` frames. `sudden` marks
-    a discontinuous change (Fig 5.1); durations are at speed 1."""
+    a discontinuous change (Fig 5.1); durations are at speed 1. `fraction` in (0, 1]: go
+    only that fraction of the way from the current pose to the gesture's (a partial change,
+    for sweeping a change's size; the frames are still labelled `gesture`)."""
 
     gesture: str
     transition: int
     hold: int
     sudden: bool = False
+    fraction: float = 1.0
 
 
 class HandSequence(NamedTuple):
@@ -156,6 +159,8 @@ def _play(steps, n_script: int, speed: float, start: np.ndarray, rng: np.random.
     current, name = start, None
     for st in steps:
         target = _keyframe(st.gesture, rng)
+        if st.fraction != 1.0:
+            target = current + st.fraction * (target - current)
         base = SUDDEN_FRAMES if st.sudden else st.transition
         n_move = max(1, int(round(base / speed)))
         n_hold = max(0, int(round(st.hold / speed)))
@@ -221,6 +226,9 @@ def hand_sequence(
         if st.gesture not in GESTURES:
             raise ValueError(f"steps: unknown gesture {st.gesture!r}; expected one of "
                              f"{tuple(GESTURES)}")
+        if not 0.0 < float(st.fraction) <= 1.0:
+            raise ValueError(f"steps: a GestureStep's fraction must be in (0, 1], got "
+                             f"{st.fraction!r}")
     k_script, k_drift, k_scene, k_noise = jax.random.split(check_key(key), 4)
     rng = _rng(k_script)
     n_script = (n_frames - 1) * step + 1
@@ -299,15 +307,25 @@ def training_steps(key, n_steps: int) -> list:
     return steps
 
 
-def hand_test_steps(key, n_steps: int, *, change_every: int = 30) -> list:
+def hand_test_steps(key, n_steps: int, *, change_every: int = 30, jump: float = 1.0) -> list:
     """An unseen test script (§5.4): a sudden change (webs vanishing or appearing, the hand
     turning sideways or back) about every `change_every` frames (±10%); between changes
     the hand holds, or moves smoothly between a flat palm and fingers together (thumb in /
-    out), so a sudden change is always possible next."""
+    out), so a sudden change is always possible next.
+
+    `jump` in (0, 1] sizes the changes: below 1 the hand starts at `"open"` or `"flat"`
+    (drawn from the key) and alternates between a sudden move `jump` of the way to its
+    partner (`"together"`, `"side"`) and a sudden move back, holding between them; so every
+    change, there or back, is about `jump` of the full discontinuity."""
     rng = _rng(key)
     n_steps = check_positive_int(n_steps, "n_steps")
     change_every = check_positive_int(change_every, "change_every", minimum=SUDDEN_FRAMES + 4)
+    jump = check_positive_float(jump, "jump")
+    if jump > 1.0:
+        raise ValueError(f"jump: expected a fraction in (0, 1], got {jump!r}")
     sudden_from = {"open": "together", "together": "open", "flat": "side", "side": "flat"}
+    if jump < 1.0:
+        return _partial_steps(rng, n_steps, change_every, jump, sudden_from)
     smooth_to = {"together": "flat", "flat": "together"}
     current = "open"
     steps = [GestureStep(current, 1, change_every - SUDDEN_FRAMES)]
@@ -323,6 +341,17 @@ def hand_test_steps(key, n_steps: int, *, change_every: int = 30) -> list:
             steps.append(GestureStep(current, n_move, rest - n_move - pause))
         else:
             steps.append(GestureStep(current, SUDDEN_FRAMES, rest, True))
+    return steps
+
+
+def _partial_steps(rng, n_steps: int, change_every: int, jump: float, partner: dict) -> list:
+    base = str(rng.choice(["open", "flat"]))
+    steps = [GestureStep(base, 1, change_every - SUDDEN_FRAMES)]
+    while len(steps) < n_steps:
+        gap = _hold(rng, int(0.9 * change_every), int(np.ceil(1.1 * change_every)))
+        out = len(steps) % 2 == 1
+        steps.append(GestureStep(partner[base] if out else base, SUDDEN_FRAMES,
+                                 gap - SUDDEN_FRAMES, True, jump if out else 1.0))
     return steps
 
 
@@ -354,13 +383,14 @@ def hand_training_sequence(key, n_frames: int = 1200, *, speed: float = 1.0, ste
 
 
 def hand_test_sequence(key, n_frames: int = 300, *, change_every: int = 30, speed: float = 1.0,
-                       step: int = 1, **render) -> HandSequence:
+                       step: int = 1, jump: float = 1.0, **render) -> HandSequence:
     """An unseen test sequence (§5.4) with a sudden shape change about every
-    `change_every` frames (at speed 1, before `step` subsampling)."""
+    `change_every` frames (at speed 1, before `step` subsampling); `jump` < 1 makes every
+    change that fraction of the full discontinuity (`hand_test_steps`)."""
     k_steps, k_seq = jax.random.split(check_key(key))
     n_script = (check_positive_int(n_frames, "n_frames") - 1) * step + 1
     steps = _steps_for(n_script / speed, hand_test_steps, k_steps, 0.5 * change_every,
-                       change_every=change_every)
+                       change_every=change_every, jump=jump)
     return hand_sequence(k_seq, steps, n_frames, speed=speed, step=step, **render)
 
 

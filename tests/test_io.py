@@ -558,8 +558,15 @@ def test_import_is_light():
     assert out.stdout.strip() == "[]"
 
 
-def test_registry_survives_missing_models_package(getkey, tmp_path, monkeypatch):
-    # While jaxshape.models is not written (or fails to exist), registered types still work.
-    monkeypatch.setattr(_model_file, "_BUILTIN_PACKAGES", ("jaxshape.no_such_package",))
-    jio.save(tmp_path / "toy.npz", _toy(getkey))
-    assert jio.load(tmp_path / "toy.npz").name == "toy"
+def test_the_builtin_registry_is_every_module_class_models_geometry_and_track_export():
+    import equinox as eqx
+
+    from jaxshape import geometry, models, track
+
+    _model_file._register_builtin_models()
+    for module in (models, geometry, track):
+        for name in getattr(module, "__all__", None) or [n for n in dir(module) if n[:1] != "_"]:
+            obj = getattr(module, name)
+            if isinstance(obj, type) and issubclass(obj, eqx.Module):
+                assert _model_file._REGISTRY[obj.__name__] is obj, name
+    assert "HPDM" in _model_file._REGISTRY and "MarkovDynamics" in _model_file._REGISTRY

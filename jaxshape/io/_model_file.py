@@ -25,7 +25,6 @@ exported by `jaxshape.models` (and `jaxshape.geometry`, whose poses a model may 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import json
 import math
 import os
@@ -38,8 +37,6 @@ from .._atomic import atomic_write
 FORMAT = "jaxshape-model"
 FORMAT_VERSION = 1
 _HEADER = "__header__"
-# Packages whose exported Module classes are registered without being asked.
-_BUILTIN_PACKAGES = ("jaxshape.models", "jaxshape.geometry", "jaxshape.track")
 
 _REGISTRY: dict[str, type] = {}
 _NAMES: dict[type, str] = {}
@@ -80,20 +77,18 @@ def register_model_type(cls: type, name: str | None = None) -> type:
 
 
 def _register_builtin_models() -> None:
+    """Register every `eqx.Module` class the model, geometry and tracking packages export
+    (their `__all__` or public names): the built-in models, the poses a model may hold, the
+    dynamics. An explicit registration of the same name wins over the automatic one."""
     import equinox as eqx
 
-    for package in _BUILTIN_PACKAGES:
-        try:
-            module = importlib.import_module(package)
-        except ModuleNotFoundError as exc:
-            if exc.name == package:  # not written yet; anything else missing is a real error
-                continue
-            raise
+    from .. import geometry, models, track
+
+    for module in (models, geometry, track):
         names = getattr(module, "__all__", None) or [n for n in dir(module) if n[:1] != "_"]
         for attr in names:
             obj = getattr(module, attr, None)
             if isinstance(obj, type) and issubclass(obj, eqx.Module) and obj not in _NAMES:
-                # An explicit registration of the same name wins over the automatic one.
                 if obj.__name__ not in _REGISTRY:
                     _REGISTRY[obj.__name__] = obj
                     _NAMES[obj] = obj.__name__

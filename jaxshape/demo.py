@@ -34,8 +34,8 @@ FILES = ("report.md", "report.json", "tracked.mp4", "test.mp4", "shape_space.png
 def sizes(quick: bool) -> dict:
     """The demo's sizes: the full run (about 2 minutes on 2 CPU cores) or `quick` (tests)."""
     if quick:
-        return {"n_train": 240, "n_test": 40, "k": 12, "n_particles": 64,
-                "hybrid_particles": 24, "hybrid_budget": 16}
+        return {"n_train": 240, "n_test": 40, "k": 12, "n_particles": 32,
+                "hybrid_particles": 16, "hybrid_budget": 8}
     return {"n_train": 800, "n_test": 200, "k": 20, "n_particles": 300,
             "hybrid_particles": 50, "hybrid_budget": 50}
 

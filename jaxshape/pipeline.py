@@ -149,7 +149,7 @@ def initial_population(model, s0, n: int) -> track.Particles:
     patch of its shape when the model has patches."""
     n = check_positive_int(n, "n")
     s = jnp.broadcast_to(jnp.asarray(s0, jnp.float32), (n, np.shape(s0)[-1]))
-    return track.particles(s, jax.vmap(model.membership)(s[:, track.POSE_DIM:]))
+    return track.particles(s, _memberships(model, s[:, track.POSE_DIM:]))
 
 
 def make_tracker(name: str, model, dynamics=None, *, n_particles: int = 100, budget: int = 50,
@@ -190,7 +190,7 @@ def run_tracker(name: str, key, model, frames, s0, dynamics=None, *, n_particles
         res = fit.asm_track(model, frames, track.pose_of(s0), s0[track.POSE_DIM:],
                             closed=closed)
         states = track.state_vector(res.pose, res.b)
-        patch = jax.vmap(model.membership)(res.b).astype(jnp.int32)
+        patch = _memberships(model, res.b).astype(jnp.int32)
         out = (states, res.shape, res.fitness, patch)
     else:
         trk = make_tracker(name, model, dynamics, n_particles=n_particles, budget=budget,

@@ -1,5 +1,7 @@
 """The hierarchical PDM's patches and constraints, and the constraint-surface baseline."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -91,18 +93,30 @@ def test_exact_projection_is_on_the_boundary_and_nearest(getkey):
             assert np.linalg.norm(np.asarray(proj[i]) - np.asarray(b)) <= best + 1e-4
 
 
+@functools.partial(jax.jit, static_argnums=2)
+def constrain_all(model, b, method):
+    """`model.constrain(v, method)` for every row `v` of `b`, one compiled call per method
+    (a model is a pytree: constraining again reuses the compilation)."""
+    return jax.vmap(lambda v: model.constrain(v, method))(b)
+
+
+@jax.jit
+def project_all(model, shapes):
+    """`model.project` of every shape, one compiled call per model type and size."""
+    return jax.vmap(model.project)(shapes)
+
+
 def test_nearest_is_idempotent_and_gaussian_need_not_be(circle_hpdm, circle):
     m = circle_hpdm
     b = jax.vmap(m.to_params)(as_shapes(circle.test))
-    once = jax.vmap(lambda v: m.constrain(v, "nearest"))(b)
-    twice = jax.vmap(lambda v: m.constrain(v, "nearest"))(once)
+    once = constrain_all(m, b, "nearest")
+    twice = constrain_all(m, once, "nearest")
     np.testing.assert_allclose(twice, once, atol=1e-5)
     for method in ("exact", "exact_union"):
-        c1 = jax.vmap(lambda v, how=method: m.constrain(v, how))(b)
-        c2 = jax.vmap(lambda v, how=method: m.constrain(v, how))(c1)
+        c1 = constrain_all(m, b, method)
+        c2 = constrain_all(m, c1, method)
         np.testing.assert_allclose(c2, c1, atol=1e-4)
-    g1 = jax.vmap(lambda v: m.constrain(v, "gaussian"))(b)
-    g2 = jax.vmap(lambda v: m.constrain(v, "gaussian"))(g1)
+    g2 = constrain_all(m, constrain_all(m, b, "gaussian"), "gaussian")
     assert np.all(np.isfinite(np.asarray(g2)))  # (§4.3.2: it moves points again; allowed)
 
 
@@ -115,8 +129,9 @@ def test_circle_keeps_its_thickness_under_the_hpdm_not_the_constraint_surface(ci
                                       align=False, cutoff_ratio=0.25)
     assert int(cs.patches.dims.max()) == 1
     test = as_shapes(circle.test)
-    radius_h = np.linalg.norm(np.asarray(jax.vmap(hpdm.project)(test))[:, 0], axis=1)
-    radius_c = np.linalg.norm(np.asarray(jax.vmap(cs.project)(test))[:, 0], axis=1)
+    projected_h = project_all(hpdm, test)
+    radius_h = np.linalg.norm(np.asarray(projected_h)[:, 0], axis=1)
+    radius_c = np.linalg.norm(np.asarray(project_all(cs, test))[:, 0], axis=1)
     # the training band is r in [0.85, 1.15]: the HPDM's constrained points spread across it
     spread_h = np.percentile(radius_h, 90) - np.percentile(radius_h, 10)
     spread_c = np.percentile(radius_c, 90) - np.percentile(radius_c, 10)
@@ -125,7 +140,7 @@ def test_circle_keeps_its_thickness_under_the_hpdm_not_the_constraint_surface(ci
     # chords (what spread is left is the polygon's sagitta, 1 - cos 18° ≈ 0.05 per side)
     assert spread_c < 0.5 * spread_h
     # and the HPDM's constrained points are (near) the band
-    dist = np.asarray(data.thick_circle_distance(jax.vmap(hpdm.project)(test)[:, 0], 1.0, 0.3))
+    dist = np.asarray(data.thick_circle_distance(projected_h[:, 0], 1.0, 0.3))
     assert np.percentile(dist, 90) < 0.1
 
 
@@ -166,7 +181,7 @@ def test_hpdm_rejects_bad_input(circle):
         models.HPDM.fit(0, shapes, align=False)
 
 
-def test_select_patches_and_maximally_non_valid(circle):
+def test_select_patches_and_maximally_non_valid(circle, circle_hpdm):
     lamp = data.lamp49(jax.random.key(8), n_examples=200).shapes
     choice = ev.select_patches(jax.random.key(8), lamp, (1, 200 // 10))
     assert choice.k in (1, 20) and choice.scores.shape == (2,)
@@ -178,10 +193,9 @@ def test_select_patches_and_maximally_non_valid(circle):
     assert bic.k == 6  # one Gaussian is a poor model of a ring
     with pytest.raises(ValueError, match="criterion"):
         ev.select_patches(jax.random.key(8), shapes, (2,), criterion="aic")
-    hpdm = models.HPDM.fit(jax.random.key(9), shapes, k=8, align=False, variance=1.0)
-    spec = ev.specificity(jax.random.key(10), hpdm, as_shapes(circle.train), n_samples=500,
-                          align=False)
-    worst, dist = ev.maximally_non_valid(hpdm.global_pdm, spec, 3)
+    spec = ev.specificity(jax.random.key(10), circle_hpdm, as_shapes(circle.train),
+                          n_samples=500, align=False)
+    worst, dist = ev.maximally_non_valid(circle_hpdm.global_pdm, spec, 3)
     assert worst.shape == (3, 1, 2)
     np.testing.assert_allclose(dist[0], spec.distances.max())
     assert np.all(np.diff(np.asarray(dist)) <= 0)

@@ -33,6 +33,15 @@ def main_pivot_error(result, truth):
     return float(np.linalg.norm(result.pivots[child] - truth, axis=-1).mean())
 
 
+def assert_hybrid_pdm_reproduces(result):
+    """The annotator's augmented shapes and mapping make a hybrid PDM (all the variance) that
+    reproduces every aligned training shape: `from_params(to_params(x)) == x`."""
+    hpdm = models.HybridPDM.fit(result.shapes, result.mapping, 1.0)
+    x = geometry.procrustes(result.shapes, np.asarray(hpdm.mapping.kind) == 0).aligned
+    back = jax.jit(jax.vmap(lambda s: hpdm.from_params(hpdm.to_params(s))))(x)
+    np.testing.assert_allclose(back, x, atol=1e-3)
+
+
 def arm_trials(sigma_n, seed=11, n=4, sigma_a=20.0, e=40, p=32):
     keys = jax.random.split(jax.random.key(seed), n)
     return jax.vmap(lambda k: data.pivoting_arm(k, sigma_a, sigma_n, e, p).shapes)(keys)
@@ -175,10 +184,7 @@ def test_annotator_finds_the_pivoting_arm_pivot(sigma_n, tolerance):
         # the augmented shapes and the mapping make a hybrid PDM that reproduces them
         r = results[0]
         assert r.shapes.shape[1] == 32 + len(set(l for l in r.pivot_landmark.values() if l >= 32))
-        hpdm = models.HybridPDM.fit(r.shapes, r.mapping, 1.0)
-        x = geometry.procrustes(r.shapes, np.asarray(hpdm.mapping.kind) == 0).aligned
-        back = jax.vmap(lambda s: hpdm.from_params(hpdm.to_params(s)))(x)
-        np.testing.assert_allclose(back, x, atol=1e-3)
+        assert_hybrid_pdm_reproduces(r)
 
 
 def chain_shapes(seed, e=40, noise=0.3):
@@ -233,6 +239,9 @@ def test_annotator_chains_pivots_like_the_thumb():
 # ------------------------------------------------------------------------- annotator, 3D
 
 
+_rotation_3d = jax.jit(geometry.rotation_matrix_3d)  # one compile for every example
+
+
 def hinged_3d(seed, e=30, sigma_a=20.0, noise=0.3):
     """A rigid 3D body and a rod hinged to it about the line x = 50, y = 0 (along z), each
     example under its own rotation and translation. Returns shapes and the poses."""
@@ -244,8 +253,7 @@ def hinged_3d(seed, e=30, sigma_a=20.0, noise=0.3):
     for t in angles:
         rz = np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
         x = np.concatenate([body, rod @ rz.T + [50.0, 0, 0]])
-        g = np.asarray(geometry.rotation_matrix_3d(rng.standard_normal(3),
-                                                   0.3 * rng.standard_normal()))
+        g = np.asarray(_rotation_3d(rng.standard_normal(3), 0.3 * rng.standard_normal()))
         shift = rng.normal(0, 5, 3)
         shapes.append(x @ g.T + shift + noise * rng.standard_normal(x.shape))
         rotations.append(g)
@@ -265,10 +273,7 @@ def test_annotator_3d_finds_the_hinge_line_and_round_trips():
     assert abs(local[:, 2].mean()) < 10.0
     m = r.mapping
     assert all(m.kind[j] == 2 for j in range(16, 28) if r.rigid_sets[rod].count(j))
-    hpdm = models.HybridPDM.fit(r.shapes, m, 1.0)
-    x = geometry.procrustes(r.shapes, np.asarray(hpdm.mapping.kind) == 0).aligned
-    back = jax.vmap(lambda s: hpdm.from_params(hpdm.to_params(s)))(x)
-    np.testing.assert_allclose(back, x, atol=1e-3)
+    assert_hybrid_pdm_reproduces(r)
 
 
 def test_compacter_3d_uses_cylindrical_or_spherical_and_is_compact():

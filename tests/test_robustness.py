@@ -109,16 +109,20 @@ def test_degenerate_shapes_in_the_hot_path_stay_finite():
 def test_clusters_of_one():
     """k = E: every shape its own cluster (inertia 0); an HPDM with single-shape patches is
     finite and its constraint keeps each training shape's parameters in a patch."""
-    flat = LAMP.reshape(30, -1)
-    res = models.kmeans(jax.random.key(0), flat, 30)
-    assert float(res.inertia) == pytest.approx(0.0, abs=1e-6)
-    assert sorted(np.asarray(res.labels).tolist()) == list(range(30))
     hpdm = models.HPDM.fit(jax.random.key(1), LAMP, k=30)
     assert finite(hpdm)
+    # the training parameters the fit clustered (so k-means reuses the fit's compilation)
     b = jax.vmap(hpdm.to_params)(jnp.asarray(geometry.procrustes(LAMP).aligned))
-    out = jax.vmap(hpdm.constrain)(b)
+    res = models.kmeans(jax.random.key(0), b, 30)
+    assert float(res.inertia) == pytest.approx(0.0, abs=1e-6)
+    assert sorted(np.asarray(res.labels).tolist()) == list(range(30))
+
+    def constrain_and_place(v):
+        out = hpdm.constrain(v)
+        return out, hpdm.membership(out)
+
+    out, patch = jax.jit(jax.vmap(constrain_and_place))(b)
     assert finite(out)
-    patch = jax.vmap(hpdm.membership)(out)
     assert np.all((np.asarray(patch) >= 0) & (np.asarray(patch) < 30))
 
 

@@ -68,15 +68,18 @@ def test_run_sequences_rejects_bad_input(scene):
 
 
 def test_a_sweep_is_every_setting_times_every_trial():
-    keys = sweep_keys(3)
-    grid = track.sweep(sweep_fn, keys, SETTINGS[:2])
-    assert grid["fitness"].shape == (2, 3) and grid["xy"].shape == (2, 3, 2)
-    for m in range(2):
-        for r in range(3):
-            one = jax.jit(sweep_fn)(keys[r], SETTINGS[m])
+    # the two-process test's grid (3 settings x 5 trials): its one-process run reuses this
+    # compilation
+    keys = sweep_keys()
+    grid = track.sweep(sweep_fn, keys, SETTINGS)
+    assert grid["fitness"].shape == (3, 5) and grid["xy"].shape == (3, 5, 2)
+    one_trial = jax.jit(sweep_fn)
+    for m in range(3):
+        for r in range(5):
+            one = one_trial(keys[r], SETTINGS[m])
             np.testing.assert_allclose(grid["fitness"][m, r], one["fitness"], atol=1e-5)
             np.testing.assert_allclose(grid["xy"][m, r], one["xy"], atol=1e-3)
-    chunked = track.sweep(sweep_fn, keys, SETTINGS[:2], batch_size=4)
+    chunked = track.sweep(sweep_fn, keys, SETTINGS, batch_size=4)
     np.testing.assert_allclose(chunked["xy"], grid["xy"], atol=1e-3)
     with pytest.raises(ValueError, match="same leading axis"):
         track.sweep(sweep_fn, keys, {"a": jnp.zeros(2), "b": jnp.zeros(3)})

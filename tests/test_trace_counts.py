@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxshape import data, fit, geometry, image, models, track
+from jaxshape import data, fit, geometry, image, models, pipeline, track
 from jaxshape.fit import _asm
 from jaxshape.image import _fitness
 from jaxshape.track import _condensation
@@ -117,3 +117,42 @@ def test_tracker_step_and_run_compile_once(lamps, kind):
     trk.run(jax.random.key(6), frames[::-1].copy(), moved)
     other.run(jax.random.key(7), frames, init)
     assert compiled(_condensation._run_jit) == first
+
+
+def test_pipeline_steps_compile_once_and_match_the_op_by_op_result(lamps):
+    """The train-and-track steps run a model's alignment and point fit as one compiled call
+    per model size (new landmarks, new shapes and another model of the same size reuse it),
+    with the numbers `fit_points`, `align` and `membership` give op by op."""
+    _, _, shapes = lamps
+    hpdm = models.HPDM.fit(jax.random.key(0), shapes, k=3, n_modes=3)
+    # another model of the same size: other numbers in every float field
+    other = jax.tree.map(lambda x: x * 1.01 if jnp.issubdtype(x.dtype, jnp.floating) else x,
+                         hpdm)
+    image_pts = shapes * 0.15 + np.array([35.0, 26.0], np.float32)
+    before = compiled(pipeline._fitted_state)
+    s0 = pipeline.initial_state(hpdm, image_pts[0])
+    assert compiled(pipeline._fitted_state) == before + 1
+    pipeline.initial_state(hpdm, image_pts[1])
+    pipeline.initial_state(other, image_pts[2])
+    assert compiled(pipeline._fitted_state) == before + 1
+    b, pose = hpdm.fit_points(jnp.asarray(image_pts[0]))
+    np.testing.assert_allclose(s0, track.state_vector(pose, b), rtol=1e-5, atol=1e-4)
+
+    before = compiled(pipeline._aligned_params)
+    runs = pipeline.parameter_runs(hpdm, image_pts, np.arange(len(shapes)), 1)
+    pipeline.parameter_runs(other, image_pts[::-1].copy(), np.arange(len(shapes)), 1)
+    assert compiled(pipeline._aligned_params) == before + 1
+    eager = [hpdm.to_params(hpdm.align(jnp.asarray(x))[0]) for x in image_pts[:3]]
+    np.testing.assert_allclose(runs[0][:3], np.stack(eager), rtol=1e-4, atol=1e-3)
+
+    pop = pipeline.initial_population(hpdm, s0, 5)
+    assert np.all(np.asarray(pop.patch) == int(hpdm.membership(jnp.asarray(s0[4:]))))
+
+
+def test_a_fitted_hybrid_pdm_s_mean_is_its_mapping_s_inverse(lamps):
+    """`HybridPDM.fit` places the mean (`P⁻¹(q̄)`) in one compiled call: the op-by-op
+    `mapping.inverse` gives the same shape."""
+    _, _, shapes = lamps
+    model = models.HybridPDM.fit(shapes, models.HybridMapping.create(10, data.LAMP10_MAPPING))
+    np.testing.assert_allclose(model.mean, model.mapping.inverse(model.linear.mean),
+                               atol=1e-4)

@@ -18,6 +18,13 @@ def _batch_forward(mapping, shapes):
     return jax.vmap(mapping.forward)(shapes)
 
 
+@eqx.filter_jit
+def _inverse(mapping, q):
+    """`mapping.inverse` compiled (once per mapping and size): run op by op, its per-level
+    gathers and scatters each compile and dispatch on their own."""
+    return mapping.inverse(q)
+
+
 class HybridPDM(AbstractShapeModel):
     """A PDM in Cartesian-polar hybrid coordinates (Heap 1998, §3.2).
 
@@ -104,7 +111,7 @@ class HybridPDM(AbstractShapeModel):
         mapping = mapping.calibrate(aligned)
         q = _batch_forward(mapping, aligned)
         linear = PDM.fit(q, variance, n_modes=n_modes, align=False, limit=limit, n_sd=n_sd)
-        return cls(mean=mapping.inverse(linear.mean), mapping=mapping, linear=linear,
+        return cls(mean=_inverse(mapping, linear.mean), mapping=mapping, linear=linear,
                    weights=weights, residual_method=residual_method)
 
     @property

@@ -12,6 +12,9 @@ pivot it found from the true one. Sweeps as in the thesis:
 - (b) `E` in {5, ..., 50} at `P = 32` and `P` in {8, 16, 32, 64} at `E = 20`, with
   `σ_n = 3` px, `σ_a = 8` degrees.
 
+300 trials per setting; `--quick`: `σ_a` in {8, 16} x `σ_n` in {1, 3}, `E` in {10, 20}, `P` in
+{16, 32}, 4 trials per setting (every size is compiled apart, so few sizes, and small ones).
+
 Trials are generated vmapped over keys and the annotator runs batched over them
 (`annotator_batch`). Its set-inclusion threshold is set from the known noise
 (`rigid_threshold_for_noise`, 1.5 times a rigid pair's expected `D`): the thesis's threshold
@@ -214,8 +217,8 @@ def main():
     args = p.parse_args()
     if args.quick:
         sigma_as, sigma_ns = [8.0, 16.0], [1.0, 3.0]
-        es, ps = [20, 40], [32, 64]
-        n_trials = args.trials or 24
+        es, ps = [10, 20], [16, 32]
+        n_trials = args.trials or 4
     else:
         sigma_as, sigma_ns = [6.0, 8.0, 12.0, 16.0, 24.0, 32.0], [0.5, 1.0, 2.0, 3.0, 5.0]
         es, ps = [5, 10, 15, 20, 25, 30, 40, 50], [8, 16, 32, 64]

@@ -30,6 +30,7 @@ import sys
 
 import _claims
 import _common
+import equinox as eqx
 import numpy as np
 
 from jaxshape import geometry, io, models
@@ -221,6 +222,11 @@ def main():
     })
 
 
+# the figure's modes of variation, compiled (run op by op, a hybrid model's polar mapping is
+# hundreds of small operations); the integer mode is static
+_mode_shapes = eqx.filter_jit(lambda model, mode: model.mode_shapes(mode))
+
+
 def plot(hands, weights, c_result, c_model, a_result, a_model, amean, path):
     from jaxshape.viz import _pyplot, draw_shape, save_figure
 
@@ -272,7 +278,7 @@ def plot(hands, weights, c_result, c_model, a_result, a_model, amean, path):
         for mode in range(2):
             ax = axes[row, 2 + mode]
             if mode < model.n_params:
-                for k, s in enumerate(np.asarray(model.mode_shapes(mode))):
+                for k, s in enumerate(np.asarray(_mode_shapes(model, mode))):
                     draw_shape(ax, s[:count], color="k" if k == 2 else "tab:blue",
                                alpha=1.0 if k == 2 else 0.4, lw=1.4 if k == 2 else 0.8)
             ax.set_title(f"{'compacter' if row == 0 else 'annotator'} "

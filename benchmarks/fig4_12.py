@@ -47,7 +47,7 @@ OVERLAPS = (1.0, 1.5, 2.0, 3.0)
 def sizes(quick: bool) -> dict:
     """The experiment's sizes: full (the thesis's) or quick."""
     if quick:
-        return {"n_train": 300, "n_test": 200, "n_truth": 1500, "n_samples": 2000, "n_sets": 1}
+        return {"n_train": 300, "n_test": 200, "n_truth": 1500, "n_samples": 2048, "n_sets": 1}
     return {"n_train": 500, "n_test": 500, "n_truth": 5000, "n_samples": 10_000, "n_sets": 3}
 
 
@@ -210,7 +210,7 @@ def claims(results: dict, quick: bool) -> list[dict]:
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
     sz = sizes(args.quick)
-    ks = (10, 30) if args.quick else KS
+    ks = (20, 30) if args.quick else KS
     overlaps = (1.0, 1.5, 3.0) if args.quick else OVERLAPS
     key = jax.random.key(args.seed)
     k_ref, k_spec, k_floor, k_sets = jax.random.split(key, 4)

@@ -55,7 +55,7 @@ def findings(results: dict) -> dict:
 def claims(results: dict, quick: bool) -> list[dict]:
     """The thesis's claims of Fig 4.14 from the accuracy errors `(sets, len(es))` (percent) at
     the training-set sizes `es`; intervals are over the nested training sets. A --quick run
-    (E = 25, 100, 200 and one set) tests none of them."""
+    (E = 25, 100, 300 and one set) tests none of them."""
     es = list(results["es"])
     acc = np.asarray(results["accuracy"], np.float64)
     f = findings(results)
@@ -89,7 +89,7 @@ def claims(results: dict, quick: bool) -> list[dict]:
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
     sz = sizes(args.quick)
-    es = (25, 100, 200) if args.quick else ES
+    es = (25, 100, 300) if args.quick else ES
     n_sets = 1 if args.quick else 5
     key = jax.random.key(args.seed)
     k_ref, k_spec, k_sets = jax.random.split(key, 3)

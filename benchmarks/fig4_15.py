@@ -44,6 +44,9 @@ T/2; extends the ends = 99th percentile past the ends over T/2; keeps the thickn
 thickness at least half the training points' and outside p90 at most T/2; keeps the ends =
 99th percentile past the ends at most T/2.
 
+`--quick`: 300 training and 300 test points, and the cut-off sweep cut to 0.1 (the default)
+and 0.2 (the figure's).
+
 Usage: python benchmarks/fig4_15.py [--quick] [--json PATH] [--plot PATH] [--seed S]
 """
 
@@ -201,7 +204,7 @@ def claims(results: dict, quick: bool) -> list[dict]:
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
     n_train, n_test = (300, 300) if args.quick else (500, 500)
-    cutoffs = (0.1, CS_CUTOFF, 0.3) if args.quick else CUTOFF_SWEEP
+    cutoffs = (0.1, CS_CUTOFF) if args.quick else CUTOFF_SWEEP
     key = jax.random.key(args.seed)
     k_circle, k_u, k_fit = jax.random.split(key, 3)
     sets = {"circle": data.thick_circle(k_circle, n_train, n_test, RADIUS, THICKNESS),

@@ -16,11 +16,13 @@ Models: a global PCA of 98% of the variance shared by all (the thesis gives no f
 linear PDM (±3 s.d. box) and HPDMs with k-means patches, overlap 1.5 (the thesis's), local
 variance 90%, Mahalanobis radius 2, nearest-patch constraint. Specificity error (eq 4.10,
 90th percentile) with 10,000 uniform random points of the global PCA space (±3 s.d. box);
-accuracy error D̂ (eq 4.9) on the held-out shapes (not in `--quick`). Figs 4.22-4.23 are
-drawn too: the PDM's four main modes (±2 s.d.) above the HPDM's shape-space traversals of
-the same axes, and the five 'maximally non-valid' shapes (the constrained random shapes
-farthest from every valid one) of each model; their distances to the nearest valid shape
-are reported, which says in numbers how hand-like they stay.
+accuracy error D̂ (eq 4.9) on the held-out shapes. Figs 4.22-4.23 are drawn too: the PDM's
+four main modes (±2 s.d.) above the HPDM's shape-space traversals of the same axes, and the
+five 'maximally non-valid' shapes (the constrained random shapes farthest from every valid
+one) of each model; their distances to the nearest valid shape are reported, which says in
+numbers how hand-like they stay. Sizes: 1,100 training and 2,000 ground-truth frames, k = 20,
+30, 40, 50, 60, 80; `--quick`: 150 and 150 frames, 1,000 random points, k = 20 and 30, two
+modes and traversals drawn.
 
 The thesis: HPDM specificity far better than the linear PDM's (counted as held below half of
 it at k=20), "not much improvement in specificity gained by using 80 clusters over 20"
@@ -55,9 +57,9 @@ N_SD = 2.0
 
 def sizes(quick: bool) -> dict:
     if quick:
-        # one k, one traversal, no accuracy: JIT compiles dominate a small run
-        return {"n_train": 150, "n_truth": 150, "n_samples": 1000, "ks": (15,), "n_modes": 1,
-                "accuracy": False}
+        # every measure at its smallest: two k, two traversals, JIT compiles dominate
+        return {"n_train": 150, "n_truth": 150, "n_samples": 1000, "ks": (20, 30), "n_modes": 2,
+                "accuracy": True}
     return {"n_train": 1100, "n_truth": 2000, "n_samples": 10_000, "ks": KS, "n_modes": 4,
             "accuracy": True}
 
@@ -189,7 +191,7 @@ def findings(results: dict) -> dict:
 
 def claims(results: dict, quick: bool) -> list[dict]:
     """The thesis's claims of Figs 4.22-4.24 from the numbers `findings` takes, with the
-    criteria of the module docstring. A --quick run (150 shapes, one k = 15, one traversal)
+    criteria of the module docstring. A --quick run (150 shapes, k = 20 and 30, two traversals)
     tests none of them."""
     ks = list(results["ks"])
     f = findings(results)

@@ -1,7 +1,7 @@
 """CONDENSATION speed: time per frame, compile time and memory, JAX beside NumPy (the
 CONDENSATION issue's measurements).
 
-Workload: P particles (P = 150, 1,000, 10,000, 100,000; 1,000 alone with --quick) of a
+Workload: P particles (P = 150, 1,000, 10,000, 100,000; 50 and 150 with --quick) of a
 PDM with N = 100 landmarks and t = 16 modes (random harmonic blobs, as in perf_fitness's ASM
 timing), K = 21 fitness samples per landmark, 320x240 frames (the model rendered with blur
 1 px and noise 0.02). One frame of `jaxshape.track.Condensation` (systematic resampling,
@@ -18,9 +18,9 @@ ESS, and the frame's smoothing and edge image), compiled once per P; rows:
   OpenCV smoothing for the edge image, and `perf_fitness.numpy_fitness` (vectorised in
   cache-sized chunks of 32 shapes) for the fitness; and the ratio NumPy / JAX.
 
-The fitness of the same population from both agrees to float32 rounding (printed). The full
-run also times the three resamplers on 10^6 weights beside NumPy's float64 cumsum +
-searchsorted.
+The fitness of the same population from both agrees to float32 rounding (printed). The run
+also times the three resamplers on 10^6 weights (10^4 with --quick) beside NumPy's float64
+cumsum + searchsorted.
 Usage: python benchmarks/perf_condensation.py [--quick] [--json PATH] [--plot PATH]
 """
 
@@ -223,7 +223,8 @@ def mib(b: float) -> str:
 
 def main():
     args = _common.parser(__doc__.splitlines()[0]).parse_args()
-    sizes = [1_000] if args.quick else [150, 1_000, 10_000, 100_000]
+    sizes = [50, 150] if args.quick else [150, 1_000, 10_000, 100_000]
+    weights_exp = 4 if args.quick else 6   # resampling 10^weights_exp weights
     key = jax.random.key(args.seed)
     k_frame, k_run = jax.random.split(key)
     pdm = blob_pdm(args.seed)
@@ -245,11 +246,9 @@ def main():
                                "particles/s"]))
     diff = max(r["fitness_max_abs_diff"] for r in results)
     print(f"fitness, JAX vs NumPy on the same population: max |difference| {diff:.1e}")
-    resampling = None
-    if not args.quick:
-        resampling = measure_resampling(1_000_000, k_run)
-        print("resampling 10^6 log-normal weights (double-float accumulation), ms: " + ", ".join(
-            f"{name} {1e3 * r['median_s']:.1f}" for name, r in resampling.items()))
+    resampling = measure_resampling(10**weights_exp, k_run)
+    print(f"resampling 10^{weights_exp} log-normal weights (double-float accumulation), ms: "
+          + ", ".join(f"{name} {1e3 * r['median_s']:.1f}" for name, r in resampling.items()))
     ratios = [r["ratio_numpy_over_jax"] for r in results]
     at = results[-1]
     outcome = (f"outcome: {at['particles']:,} particles in {1e3 * at['jax_median_s']:.1f} ms "
@@ -282,7 +281,8 @@ def main():
                    "n_samples": N_SAMPLES, "image": SIZE, "pose_sd": POSE_SD,
                    "shape_sd": SHAPE_SD, "resampling": "systematic", "seed": args.seed,
                    "quick": args.quick},
-        "results": results, "resampling_1e6": resampling, "outcome": outcome, "held": held,
+        "results": results, f"resampling_1e{weights_exp}": resampling, "outcome": outcome,
+        "held": held,
     })
 
 

@@ -554,11 +554,15 @@ def test_tracker_bad_input(scene, runs):
 
 def test_perf_condensation_quick(tmp_path):
     result, _ = run_quick("perf_condensation.py", tmp_path)
-    assert result["params"]["sizes"] == [1_000]
+    assert result["params"]["sizes"] == [50, 150]
     for r in result["results"]:
         for name in ("jax_median_s", "compile_s", "numpy_median_s", "ratio_numpy_over_jax",
                      "temp_bytes", "population_bytes"):
             assert np.isfinite(r[name]) and r[name] > 0, name
         assert r["fitness_max_abs_diff"] < 1e-3
+    # the resamplers' own timing, on 10^4 weights at --quick size
+    resampling = result["resampling_1e4"]
+    assert set(resampling) == {*RESAMPLERS, "numpy_systematic"}
+    assert all(r["median_s"] > 0 for r in resampling.values())
     assert set(result["held"]) == {"jax_faster_than_numpy_at_every_size",
                                    "fitness_agrees_with_numpy"}

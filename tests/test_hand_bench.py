@@ -31,9 +31,11 @@ def test_fig4_24_quick(tmp_path):
     assert set(result["held"]) == {"far_better_than_pdm", "little_gain_20_to_80",
                                    "hpdm_shapes_hand_like"}
     ks = result["params"]["ks"]
-    spec = result["specificity"]
-    assert len(spec["hpdm"]) == len(ks) == len(result["accuracy_percent"]["hpdm"])
-    assert result["accuracy_percent"]["linear_pdm"] is None  # not measured in quick mode
+    assert len(ks) >= 2 and result["params"]["n_drawn_modes"] >= 2
+    spec, acc = result["specificity"], result["accuracy_percent"]
+    assert len(spec["hpdm"]) == len(ks) == len(acc["hpdm"])
+    # the held-out shapes are valid: a model moves them a little, by a percent or so
+    assert all(0 < a < 10 for a in acc["hpdm"]) and 0 < acc["linear_pdm"] < 10
     assert all(s > 0 for s in spec["hpdm"]) and spec["linear_pdm"] > 0
     assert 0 < spec["floor"] < spec["linear_pdm"]
     np.testing.assert_allclose(result["ratio_hpdm_to_pdm"],

@@ -12,17 +12,17 @@ of illustration only"): when a frame's fitness falls below `FITNESS_FAIL`, 2,000
 states around the last pose (shape parameters drawn from the training shapes) are scored and
 ASM is run from the best 8; the best result is kept and counted as a re-initialisation.
 
-Where the hybrid's time goes: one frame's pieces timed alone (preparing the edges, and the
-grey levels the ASM reads; the fitness of 50 and 150 particles; the refinement with at most
-4 and 8 iterations a particle), and its time per frame at budgets of 25, 50 and 100 ASM
-iterations (whole warm runs taking turns), which follows the budget.
+Where the hybrid's time goes: one frame's pieces timed alone (preparing the frame, i.e.
+smoothing, edge strengths and packing, which every tracker does once whatever its particles,
+without and with the grey levels the ASM reads; the fitness of 50 and 150 particles; the
+refinement with at most 4 and 8 iterations a particle), and its time per frame at budgets
+of 25, 50 and 100 ASM iterations (whole warm runs taking turns), which follows the budget.
 
 Reported per tracker and speed: failures (frames whose contour error is above
 `max(3 px, floor + 1 px)`, the floor being the model's own fit of the true silhouette, as in
 fig5_5; and how many separate failure episodes), the median error, re-initialisations
 (ASM), and the time per frame (a second, warm run of the whole sequence); the hybrid's time
-over CONDENSATION's, and the time of the frame's preparation alone (smoothing, edge
-strengths, packing: shared by every tracker, whatever its particles). The thesis: the hybrid
+over CONDENSATION's. The thesis: the hybrid
 beats CONDENSATION and runs ~1.5x faster; at 8x speed ASM needs re-initialising every few
 frames while the hybrid fails at most once and recovers by itself.
 
@@ -42,7 +42,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxshape import fit, image, track
-from jaxshape.fit._asm import prepare_levels
 
 THRESHOLD_PX = fig5_5.THRESHOLD_PX
 FITNESS_FAIL = 0.6
@@ -139,6 +138,8 @@ def experiment(key, sz):
         s_true = H.true_states(hpdm, te["silhouettes"])
         floor = H.floor_errors(hpdm, s_true, te["seq"])
         frames = jnp.asarray(te["frames"])
+        if speed == "moderate":
+            moderate = frames, s_true
         res = {}
         r, spf = run_stochastic(hybrid, k_h, frames, H.initial_population(hpdm, s_true[0], n_h))
         res["hybrid"] = {"shapes": np.asarray(r.modal_shape),
@@ -160,12 +161,7 @@ def experiment(key, sz):
         for v in res.values():
             v["errors"] = H.errors(v["shapes"], te["seq"])
         out["speeds"][speed] = {"results": res, "n_frames": n, "step": step, "floor": floor}
-    prep = jax.jit(lambda f: prepare_levels(f, 1, 1.0, jnp.float32(0.25), 24))
-    out["prepare_ms"] = 1e3 * _common.time_call(prep, frames[0], repeats=15,
-                                                inner=5)["median_s"]
-    te = H.test_sequence(k_test, sz["n_moderate"], kind="typical")
-    s_true = H.true_states(hpdm, te["silhouettes"])
-    out["costs"] = costs(hpdm, markov, jnp.asarray(te["frames"]), s_true, sz, k_h)
+    out["costs"] = costs(hpdm, markov, *moderate, sz, k_h)
     return out
 
 
@@ -306,11 +302,11 @@ def main():
         rows.append([speed, "hybrid / CONDENSATION time", f"{ratio:.2f}", "", "", "", ""])
     print(_common.table(rows, ["speed", "tracker", "failed frames", "failure episodes",
                                "median err px", "re-inits", "ms / frame"]))
-    print(f"preparing a frame alone (every tracker does it once): {ex['prepare_ms']:.2f} ms")
     c = ex["costs"]
     (n_h, budget), n_c = sz["hybrid"], sz["condensation"]
     print(f"one frame's pieces, ms (median of warm calls): preparing the edges "
-          f"{c['prepare_edges_ms']:.2f}, edges and grey levels (the hybrid's) "
+          f"{c['prepare_edges_ms']:.2f} (every tracker does it once), edges and grey levels "
+          f"(the hybrid's) "
           f"{c['prepare_edges_grey_ms']:.2f}; the fitness of {n_h} particles "
           f"{c[f'fitness_{n_h}_ms']:.2f}, of {n_c} {c[f'fitness_{n_c}_ms']:.2f}; {budget} ASM "
           f"iterations over {n_h} particles (profiles of every particle, then the rounds) "
@@ -320,7 +316,6 @@ def main():
           + ", ".join(f"{b}: {v:.2f} ms" for b, v in c["ms_per_frame_by_budget"].items()))
     results = {sp: v["results"] for sp, v in payload["speeds"].items()}
     payload["claims"] = _claims.report(claims(results, args.quick))
-    payload["prepare_ms"] = ex["prepare_ms"]
     payload["costs"] = ex["costs"]
     payload.update({"seconds_total": time.perf_counter() - t0, "machine": _common.machine()})
     _common.write_json(args.json, payload)

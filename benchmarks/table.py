@@ -63,12 +63,10 @@ def _machine(payload: dict) -> str:
 def rows(results_dir: str) -> list[str]:
     out = []
     for script in CLAIM_SCRIPTS:
-        path = os.path.join(results_dir, f"{script}.json")
-        if not os.path.exists(path):
+        payload = _load(results_dir, script)
+        if payload is None:
             out.append(f"| {script} | (no result file: run `make reproduce`) | | | not run | |")
             continue
-        with open(path) as f:
-            payload = json.load(f)
         claims = payload.get("claims")
         if not claims:
             out.append(f"| {script} | (its JSON holds no claims) | | | not run | |")
@@ -130,8 +128,8 @@ def _load(results_dir: str, script: str) -> dict | None:
 
 def chapter5(results_dir: str) -> str:
     """The Chapter 5 tables: fig5_5's trackers, jump_sweep's change sizes and
-    markov_ablation's variants, from their
-    JSON files (per-change numbers, 95% bootstrap intervals)."""
+    markov_ablation's variants, from their JSON files (per-change numbers, 95% bootstrap
+    intervals)."""
     out = []
     payload = _load(results_dir, "fig5_5")
     if payload:

@@ -215,7 +215,6 @@ class HPDM(AbstractPatchModel):
             raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
         return HPDM(self.mean, self.global_pdm, self.patches, method, self.radius, self.cutoff)
 
-
     def traverse(self, mode: int, values, n_inner: int = 5) -> Float[Array, "n t"]:
         """A shape-space traversal (§4.4.1, Fig 4.11): global parameter `mode` stepped
         through `values`, the others found by constraining with that parameter held fixed

@@ -5,7 +5,9 @@ The model is a 3D PDM of the template mesh on the generator's hands (`hand3d_ver
 every `HAND3D_POSES` pose: the meshes fig6_3 fits, with the fitting error taken out so that
 tracking is measured on its own), five modes as in §6.2.7. A sequence is a ground-truth
 pose `(u_t, s_t, R_t)` and shape `b_t` per frame; its frames are the posed model's
-silhouettes (`render_sequence`), bright on dark, with mild blur and noise.
+silhouettes (`render_sequence`), bright on dark, with mild blur and noise. The tracker
+measures them with `MEASURE`: 21 samples 1 px apart along each projected normal, looking for
+intensity falling outwards, on the unsmoothed frames.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 from jaxshape.data import HAND3D_POSES, hand3d_template, hand3d_vertices
 from jaxshape.geometry import rotation_matrix_3d
+from jaxshape.image import ContourMeasure
 from jaxshape.mesh import (
     Track3DState,
     View,
@@ -29,6 +32,8 @@ from jaxshape.mesh import (
 from jaxshape.models import PDM
 
 N_MODES = 5
+#: The edge search of the 3D tracker on these frames: a bright hand on a dark background.
+MEASURE = ContourMeasure(21, 1.0, smooth=0.0, polarity=-1)
 
 
 class Truth(NamedTuple):
@@ -78,20 +83,22 @@ def frames_of(model, topology, truth: Truth, views, shape, *, seed=0, noise=0.02
               clutter=0) -> np.ndarray:
     """The rendered silhouettes of the true motion."""
     pts = posed_trajectory(model, truth)
-    return render_sequence(np.asarray(pts), topology, views, shape, seed=seed, noise=noise,
-                           clutter=clutter, blur=1.0)
+    return render_sequence(jax.random.key(seed), np.asarray(pts), topology, views, shape,
+                           noise=noise, clutter=clutter, blur=1.0)
 
 
-def run(model, topology, frames, truth: Truth, views, options):
+def run(model, topology, frames, truth: Truth, views, options, measure=MEASURE):
     """Track from the true frame-0 state (the thesis starts tracking once the hand is under
     the model, §6.4); returns the result, the warm frames per second and the compile time."""
     init = Track3DState.create(truth.translation[0], float(truth.scale[0]), truth.rotation[0],
                                truth.b[0])
     t0 = time.perf_counter()
-    result = jax.block_until_ready(track3d(model, topology, frames, init, views, options))
+    result = jax.block_until_ready(track3d(model, topology, frames, init, views, options,
+                                           measure=measure))
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    result = jax.block_until_ready(track3d(model, topology, frames, init, views, options))
+    result = jax.block_until_ready(track3d(model, topology, frames, init, views, options,
+                                           measure=measure))
     warm = time.perf_counter() - t0
     return result, len(frames) / warm, max(first - warm, 0.0)
 

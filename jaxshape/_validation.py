@@ -145,6 +145,14 @@ def check_key(key, name: str = "key"):
     return key
 
 
+def numpy_generator(key, name: str = "key") -> np.random.Generator:
+    """The NumPy generator that code drawing on the host (OpenCV rendering, scripted
+    sequences) takes its randomness from: seeded by four 32-bit words drawn from the checked
+    `jax.random` key, so the same key gives the same generator."""
+    words = np.asarray(jax.random.bits(check_key(key, name), (4,), dtype=jnp.uint32))
+    return np.random.default_rng([int(w) for w in words])
+
+
 # What public entry points accept for arrays they validate themselves (NumPy arrays, JAX
 # arrays, nested lists): the checks above, not the annotation, enforce shape and dtype, so a
 # bad argument gets a ValueError naming it rather than a type-checker's TypeError.

@@ -12,6 +12,7 @@ from skimage import measure
 from jaxshape import data, image
 
 H, W = 240, 320
+KEY = jax.random.key(0)  # the frames below draw no noise or clutter: any key gives them
 
 
 def row_runs(frame, y, level=0.5):
@@ -29,7 +30,7 @@ def test_ground_truth_matches_the_image():
     """The traced outline against scikit-image's marching squares on an unblurred render
     (half-coverage level) and against the capsule geometry at a fingertip."""
     pose = data.GESTURES["open"]
-    f = data.render_hand(pose, blur=0.0)
+    f = data.render_hand(KEY, pose, blur=0.0)
     assert f.image.shape == (H, W) and f.image.dtype == np.uint8
     img = f.image.astype(np.float64) / 255.0
     level = 0.5 * (20 + 217) / 255.0
@@ -51,8 +52,8 @@ def test_ground_truth_matches_the_image():
 def test_webs_vanish_when_fingers_close():
     """Fig 5.1, top: spread fingers are four runs across a row through them, closed
     fingers one; the boundary then runs across their tops and is much shorter."""
-    opened = data.render_hand(data.GESTURES["open"])
-    closed = data.render_hand(data.GESTURES["together"])
+    opened = data.render_hand(KEY, data.GESTURES["open"])
+    closed = data.render_hand(KEY, data.GESTURES["together"])
     y = np.percentile(opened.tips[:4, 1], 90) + 12  # a row just below the fingertips
     assert row_runs(opened.image, y) == 4
     assert row_runs(closed.image, y) == 1
@@ -66,20 +67,20 @@ def test_webs_vanish_when_fingers_close():
 
 def test_turning_sideways_narrows_the_hand():
     """Fig 5.1, bottom: the side view is narrower across the palm and fingers."""
-    flat = data.render_hand(data.GESTURES["flat"])
-    side = data.render_hand(data.GESTURES["side"])
+    flat = data.render_hand(KEY, data.GESTURES["flat"])
+    side = data.render_hand(KEY, data.GESTURES["side"])
     for y in (190, 140):  # through the palm, through the fingers
         assert width_at(side.image, y) < 0.6 * width_at(flat.image, y)
 
 
 def test_fist_and_point_shorten_the_fingers():
-    open_ = data.render_hand(data.GESTURES["open"])
-    fist = data.render_hand(data.GESTURES["fist"])
-    point = data.render_hand(data.GESTURES["point"])
+    open_ = data.render_hand(KEY, data.GESTURES["open"])
+    fist = data.render_hand(KEY, data.GESTURES["fist"])
+    point = data.render_hand(KEY, data.GESTURES["point"])
     assert fist.tips[:4, 1].min() > open_.tips[:4, 1].max()  # every fingertip is lower
     assert point.tips[0, 1] < fist.tips[1:4, 1].min() - 30  # the index stays up
     # thumb out vs in: the thumb tip far from the palm's side, or beside it
-    out = data.render_hand(data.GESTURES["thumb_out"])
+    out = data.render_hand(KEY, data.GESTURES["thumb_out"])
     assert out.tips[4, 0] < fist.tips[4, 0] - 20
 
 
@@ -90,6 +91,18 @@ def test_same_key_same_sequence():
     np.testing.assert_array_equal(a.frames, b.frames)
     np.testing.assert_array_equal(a.poses, b.poses)
     assert not np.array_equal(a.frames, c.frames)
+
+
+def test_same_key_same_frame():
+    pose = data.GESTURES["open"]
+    a = data.render_hand(jax.random.key(3), pose, noise=0.03, clutter=6)
+    b = data.render_hand(jax.random.key(3), pose, noise=0.03, clutter=6)
+    c = data.render_hand(jax.random.key(4), pose, noise=0.03, clutter=6)
+    np.testing.assert_array_equal(a.image, b.image)
+    assert not np.array_equal(a.image, c.image)
+    np.testing.assert_array_equal(a.contour, c.contour)  # the ground truth draws nothing
+    surface = data.clutter_backdrop(jax.random.key(3), (H, W), 6)
+    np.testing.assert_array_equal(surface, data.clutter_backdrop(jax.random.key(3), (H, W), 6))
 
 
 def test_speed_and_step_sampling():
@@ -198,11 +211,19 @@ def test_validation():
     with pytest.raises(ValueError, match="unknown gesture"):
         data.hand_sequence(jax.random.key(0), [data.GestureStep("wave", 3, 3)], 4)
     with pytest.raises(ValueError, match="rotation"):
-        data.render_hand(data.GESTURES["open"]._replace(rotation=2.0))
-    with pytest.raises(ValueError, match="rng"):
-        data.render_hand(data.GESTURES["open"], noise=0.1)
+        data.render_hand(KEY, data.GESTURES["open"]._replace(rotation=2.0))
+    with pytest.raises(ValueError, match="key"):
+        data.render_hand(None, data.GESTURES["open"], noise=0.1)
+    with pytest.raises(ValueError, match="colour"):
+        data.render_hand(KEY, data.GESTURES["open"], colour=0.5)
+    with pytest.raises(ValueError, match="foreground"):
+        data.hand_sequence(KEY, [data.GestureStep("open", 1, 4)], 3, foreground=1.5)
+    with pytest.raises(ValueError, match="key"):
+        data.clutter_backdrop(np.random.default_rng(0), (H, W), 4)
+    with pytest.raises(ValueError, match="count"):
+        data.clutter_backdrop(KEY, (H, W), -1)
     with pytest.raises(ValueError, match="scale"):
-        data.render_hand(data.GESTURES["open"]._replace(scale=0.0))
+        data.render_hand(KEY, data.GESTURES["open"]._replace(scale=0.0))
     with pytest.raises(ValueError, match="steps"):
         data.hand_sequence(jax.random.key(0), [data.GestureStep("open", 1, 1)], 10)
     with pytest.raises(ValueError, match="v"):

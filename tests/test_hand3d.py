@@ -43,7 +43,7 @@ def template():
 
 @pytest.fixture(scope="module")
 def default_volume():
-    return hand3d_volume(0, HAND3D_POSES["spread"], speckle=0.0)
+    return hand3d_volume(jax.random.key(0), HAND3D_POSES["spread"], speckle=0.0)
 
 
 def _near_surface_points(pose, n, seed):
@@ -167,8 +167,8 @@ def test_default_volume_shape_and_background_noise(default_volume):
 
 def test_small_volume_is_deterministic_and_scaled():
     pose = HAND3D_POSES["thumb_out"]
-    v1 = hand3d_volume(3, pose, shape=SMALL)
-    v2 = hand3d_volume(3, pose, shape=SMALL)
+    v1 = hand3d_volume(jax.random.key(3), pose, shape=SMALL)
+    v2 = hand3d_volume(jax.random.key(3), pose, shape=SMALL)
     v3 = hand3d_volume(jax.random.key(4), pose, shape=SMALL)
     assert v1.raw.shape == (10, 128, 128)
     np.testing.assert_array_equal(v1.raw, v2.raw)
@@ -178,7 +178,8 @@ def test_small_volume_is_deterministic_and_scaled():
 
 def test_clean_volume_agrees_with_the_sdf():
     pose = HAND3D_POSES["middle_ring_bent"]
-    vol = hand3d_volume(0, pose, shape=SMALL, noise=0.0, speckle=0.0, texture=0.0)
+    vol = hand3d_volume(jax.random.key(0), pose, shape=SMALL, noise=0.0, speckle=0.0,
+                        texture=0.0)
     z = np.arange(vol.raw.shape[0]) * vol.slice_spacing
     zz, yy, xx = np.meshgrid(z, np.arange(128), np.arange(128), indexing="ij")
     pts = np.stack([xx, yy, zz], -1).reshape(-1, 3).astype(np.float32)
@@ -191,7 +192,8 @@ def test_clean_volume_agrees_with_the_sdf():
 
 
 def test_speckle_fraction():
-    raw = hand3d_volume(5, HAND3D_POSES["rest"], shape=SMALL, speckle=0.05).raw
+    raw = hand3d_volume(jax.random.key(5), HAND3D_POSES["rest"], shape=SMALL,
+                        speckle=0.05).raw
     corner = raw[:, :20, :20]
     frac = np.mean(corner == 255)
     assert 0.015 < frac < 0.035
@@ -270,11 +272,11 @@ def test_bad_inputs(template):
     with pytest.raises(ValueError, match="frequency"):
         hand3d_template(0)
     with pytest.raises(ValueError, match="shape"):
-        hand3d_volume(0, Hand3DPose(), shape=(4, 16, 16))
+        hand3d_volume(jax.random.key(0), Hand3DPose(), shape=(4, 16, 16))
     with pytest.raises(ValueError, match="noise"):
-        hand3d_volume(0, Hand3DPose(), shape=SMALL, noise=-1.0)
-    with pytest.raises(ValueError, match="key_or_seed"):
-        hand3d_volume("seed", Hand3DPose(), shape=SMALL)
+        hand3d_volume(jax.random.key(0), Hand3DPose(), shape=SMALL, noise=-1.0)
+    with pytest.raises(ValueError, match="key"):
+        hand3d_volume(3, Hand3DPose(), shape=SMALL)
     with pytest.raises(ValueError, match="n"):
         hand3d_guides(template, Hand3DPose(), 501)
 

@@ -448,6 +448,8 @@ def test_bad_input_names_the_argument(scene, getkey):
         (lambda: im.render_shape(getkey(), shape[:2]), "shape"),
         (lambda: im.render_shape(getkey(), shape, (0, 10)), "height"),
         (lambda: im.render_shape(getkey(), shape, background=2.0), "background"),
+        (lambda: im.render_shape(getkey(), shape, blur=-1.0), "blur"),
+        (lambda: im.render_shape(getkey(), shape, colour=0.5), "colour"),
         (lambda: im.pyramid(img, 0), "levels"),
         (lambda: im.pyramid(np.zeros(5), 2), "image"),
     ]

@@ -1,6 +1,7 @@
 """Silhouettes to landmarks (image/_silhouette): landmarks on the true boundary, equal
 arc-length spacing, a consistent start and direction, and honest per-frame status."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -27,7 +28,8 @@ def closed_signed_area(points):
 @pytest.fixture(scope="module")
 def gesture_frames():
     """One rendered frame per named gesture, with its ground truth."""
-    return {name: data.render_hand(pose) for name, pose in data.GESTURES.items()}
+    return {name: data.render_hand(jax.random.key(0), pose)
+            for name, pose in data.GESTURES.items()}
 
 
 @pytest.mark.parametrize("blur,noise", [(0.0, 0.0), (1.0, 0.0), (1.0, 0.03)])
@@ -247,3 +249,9 @@ def test_validation_errors():
         image.extract_silhouette(img, start_direction=(0, 0))
     with pytest.raises(ValueError, match="frames"):
         image.extract_silhouettes([])
+    with pytest.raises(ValueError, match="colour"):
+        image.extract_silhouettes([img], colour="red")
+    with pytest.raises(ValueError, match="min_area"):
+        image.silhouette_mask(img, min_area=0)
+    with pytest.raises(ValueError, match="entry"):  # not an option of the mask
+        image.silhouette_mask(img, entry=None)

@@ -25,7 +25,8 @@ pose. Only the silhouette is drawn: every part has the same grey level.
 
 **Rendering.** The parts are filled as convex polygons (`cv2.fillConvexPoly`, 4 fraction bits)
 on an 8x supersampled canvas covering the hand, then box-averaged (`cv2.INTER_AREA`) into the
-frame, which gives anti-aliased edges; then optional blur, noise, clutter behind the hand.
+frame, which gives anti-aliased edges; then optional blur, noise, clutter behind the hand
+(randomness from the `jax.random` key only).
 Frames are **uint8** `(H, W)` (background 20, hand 217 by default: a bright hand on a dark
 surface, as the thesis's camera saw it), default size 320x240.
 
@@ -43,7 +44,14 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from .._validation import check_positive_float, check_positive_int
+from .._validation import check_positive_int, numpy_generator
+from ..image.internal import (
+    CanvasStyle,
+    blur_and_noise,
+    canvas_style,
+    check_intensity,
+    check_size,
+)
 
 _SUPERSAMPLE = 8
 _SHIFT = 4
@@ -256,23 +264,26 @@ def hand_polygons(pose: HandPose, geometry: HandGeometry | None = None,
     return polys, proj(np.stack(tips))
 
 
-def _check_level(v, name: str) -> float:
-    f = float(v)
-    if not (np.isfinite(f) and 0.0 <= f <= 1.0):
-        raise ValueError(f"{name}: expected an intensity in [0, 1], got {v!r}")
-    return f
+_CLUTTER_CONTRAST = 0.4  # how far clutter's grey levels reach from background to hand
+_HAND_STYLE = CanvasStyle(background=0.08, foreground=0.85, blur=0.7)  # render_hand's defaults
 
 
-def clutter_backdrop(rng: np.random.Generator | None, size: tuple[int, int], count: int, *,
-                     background: float = 0.08, level: float = 0.39) -> np.ndarray:
+def clutter_backdrop(key, size: tuple[int, int], count: int, *, background: float = 0.08,
+                     level: float = 0.39) -> np.ndarray:
     """A plain surface of grey level `background` with `count` random straight lines (1-3 px)
     and filled ellipses of grey levels between `background` and `level`, anti-aliased:
-    `(H, W)` float32. `rng` (a NumPy generator) is needed when `count > 0`."""
-    image = np.full(tuple(size), background, np.float32)
-    if count:
-        if rng is None:
-            raise ValueError("rng: clutter needs a numpy Generator, got None")
-        _clutter(rng, image, count, background, level)
+    `(H, W)` float32. `key`: a `jax.random` key (same key, same surface)."""
+    rng = numpy_generator(key)
+    size = check_size(size)
+    count = check_positive_int(count, "count", minimum=0)
+    return _backdrop(rng, size, count, check_intensity(background, "background"),
+                     check_intensity(level, "level"))
+
+
+def _backdrop(rng: np.random.Generator, size: tuple[int, int], count: int, background: float,
+              level: float) -> np.ndarray:
+    image = np.full(size, background, np.float32)
+    _clutter(rng, image, count, background, level)
     return image
 
 
@@ -293,52 +304,54 @@ def _clutter(rng: np.random.Generator, image: np.ndarray, count: int, low: float
                         lineType=cv2.LINE_AA, shift=4)
 
 
+def _clutter_level(style: CanvasStyle, contrast: float) -> float:
+    return style.background + contrast * (style.foreground - style.background)
+
+
 def render_hand(
+    key,
     pose: HandPose,
     geometry: HandGeometry | None = None,
     size: tuple[int, int] = (240, 320),
     *,
-    rng: np.random.Generator | None = None,
-    background: float = 0.08,
-    foreground: float = 0.85,
-    blur: float = 0.7,
-    noise: float = 0.0,
-    clutter: int = 0,
-    clutter_contrast: float = 0.4,
+    clutter_contrast: float = _CLUTTER_CONTRAST,
     backdrop: np.ndarray | None = None,
+    **style,
 ) -> HandFrame:
     """Render one hand silhouette with its ground-truth outline (see the module docstring).
 
     **Arguments:**
+    - `key`: a `jax.random` key for the noise and the clutter (same key, same frame).
     - `pose`: a `HandPose`; `geometry`: a `HandGeometry`.
     - `size`: `(height, width)` of the frame.
-    - `rng`: a NumPy generator for the noise and clutter (needed when either is on); the
-      sequence functions derive it from their `jax.random` key.
-    - `background`, `foreground`: grey levels in `[0, 1]` of the surface and the hand.
-    - `blur`: s.d. in pixels of a Gaussian blur (camera focus; 0: none).
-    - `noise`: s.d. of additive Gaussian noise, in `[0, 1]` grey units.
-    - `clutter`: how many random lines and ellipses are drawn on the surface, behind the hand,
-      with grey levels up to `clutter_contrast` of the way from background to hand (so a
-      threshold half-way still separates the hand).
+    - `clutter_contrast`: how far the clutter's grey levels reach from background to hand
+      (so a threshold half-way still separates the hand).
     - `backdrop`: an `(H, W)` float32 surface in `[0, 1]` to draw on instead (e.g. one
       `clutter_backdrop` shared by every frame of a sequence); `background` and `clutter`
       are then not used.
+    - `style`: the rendering keywords of `jaxshape.image.render_shape` with the hand's
+      defaults: `background` (0.08) and `foreground` (0.85), the grey levels in `[0, 1]` of
+      the surface and the hand; `blur` (0.7), the s.d. in pixels of a Gaussian blur (camera
+      focus; 0: none); `noise` (0.0), the s.d. of additive Gaussian noise in `[0, 1]` grey
+      units; `clutter` (0), how many random lines and ellipses are drawn on the surface,
+      behind the hand.
 
     **Returns:** a `HandFrame` (uint8 image, ground-truth contour, fingertips).
     """
+    rng = numpy_generator(key)
+    style = canvas_style(style, _HAND_STYLE)
+    size = check_size(size, minimum=16)
+    level = _clutter_level(style, check_intensity(clutter_contrast, "clutter_contrast"))
+    return _draw_hand(rng, pose, geometry, size, style, level, backdrop)
+
+
+def _draw_hand(rng: np.random.Generator, pose: HandPose, geometry: HandGeometry | None,
+               size: tuple[int, int], style: CanvasStyle, clutter_level: float,
+               backdrop: np.ndarray | None) -> HandFrame:
+    """`render_hand` with checked arguments and a NumPy generator (a sequence's frames share
+    one)."""
     geometry = HandGeometry() if geometry is None else geometry
-    if len(size) != 2:
-        raise ValueError(f"size: expected (height, width), got {size!r}")
-    height = check_positive_int(size[0], "size[0] (height)", minimum=16)
-    width = check_positive_int(size[1], "size[1] (width)", minimum=16)
-    background = _check_level(background, "background")
-    foreground = _check_level(foreground, "foreground")
-    blur = check_positive_float(blur, "blur", allow_zero=True)
-    noise = check_positive_float(noise, "noise", allow_zero=True)
-    clutter = check_positive_int(clutter, "clutter", minimum=0)
-    clutter_contrast = _check_level(clutter_contrast, "clutter_contrast")
-    if (noise > 0 or (clutter > 0 and backdrop is None)) and rng is None:
-        raise ValueError("rng: noise and clutter need a numpy Generator, got None")
+    height, width = size
     if not float(pose.scale) > 0:
         raise ValueError(f"pose.scale: expected a positive scale, got {pose.scale!r}")
 
@@ -368,8 +381,7 @@ def render_hand(
         if image.shape != (height, width):
             raise ValueError(f"backdrop: expected shape {(height, width)}, got {image.shape}")
     else:
-        image = clutter_backdrop(rng, (height, width), clutter, background=background,
-                                 level=background + clutter_contrast * (foreground - background))
+        image = _backdrop(rng, size, style.clutter, style.background, clutter_level)
     # paste the hand's coverage where the canvas overlaps the frame
     ia, ib = max(r0, 0), min(r1, height)
     ja, jb = max(c0, 0), min(c1, width)
@@ -378,11 +390,7 @@ def render_hand(
         cover = cv2.resize(sub, (jb - ja, ib - ia), interpolation=cv2.INTER_AREA)
         cover = cover.astype(np.float32) * np.float32(1.0 / 255.0)
         region = image[ia:ib, ja:jb]
-        image[ia:ib, ja:jb] = region + cover * (foreground - region)
-    if blur > 0:
-        image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur, sigmaY=blur,
-                                 borderType=cv2.BORDER_REPLICATE)
-    if noise > 0:
-        image = image + rng.normal(0.0, noise, image.shape).astype(np.float32)
+        image[ia:ib, ja:jb] = region + cover * (style.foreground - region)
+    image = blur_and_noise(image, style.blur, style.noise, rng)
     frame = np.clip(np.rint(image * 255.0), 0, 255).astype(np.uint8)
     return HandFrame(frame, contour, tips)

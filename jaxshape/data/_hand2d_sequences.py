@@ -22,12 +22,20 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from .._validation import check_key, check_positive_float, check_positive_int
+from .._validation import check_key, check_positive_float, check_positive_int, numpy_generator
 from ..image import Silhouettes, extract_silhouettes
-from ._hand2d import HandGeometry, HandPose, clutter_backdrop, render_hand
+from ..image.internal import canvas_style, check_size
+from ._hand2d import (
+    _CLUTTER_CONTRAST,
+    _HAND_STYLE,
+    HandGeometry,
+    HandPose,
+    _clutter_level,
+    _draw_hand,
+    clutter_backdrop,
+)
 
 _d = np.deg2rad
 _STRAIGHT = (tuple(_d([5.0, 5.0, 3.0])),) * 4
@@ -121,11 +129,6 @@ class HandShapeSet(NamedTuple):
     silhouettes: Silhouettes
 
 
-def _rng(key) -> np.random.Generator:
-    seed = np.asarray(jax.random.bits(check_key(key), (4,), dtype=jnp.uint32))
-    return np.random.default_rng([int(s) for s in seed])
-
-
 def _keyframe(name: str, rng: np.random.Generator) -> np.ndarray:
     """A gesture's pose vector with small random variation (the same person never makes
     exactly the same gesture twice); closed-together fingers stay closed."""
@@ -194,11 +197,7 @@ def hand_sequence(
     drift: float = 1.0,
     size: tuple[int, int] = (240, 320),
     geometry: HandGeometry | None = None,
-    noise: float = 0.0,
-    clutter: int = 0,
-    blur: float = 0.7,
-    background: float = 0.08,
-    foreground: float = 0.85,
+    **style,
 ) -> HandSequence:
     """Render a gesture script (see the module docstring).
 
@@ -210,8 +209,9 @@ def hand_sequence(
     - `n_frames`: how many frames to render (after subsampling).
     - `speed`, `step`: see the module docstring. `drift`: in-plane drift amplitude (0: none,
       1: about ±12 px, ±5°, ±3% scale).
-    - `size`, `geometry`, `noise`, `clutter`, `blur`, `background`, `foreground`: as
-      `render_hand` (the clutter is one fixed surface for the whole sequence).
+    - `size`, `geometry` and the rendering keywords `style` (`background`, `foreground`,
+      `blur`, `noise`, `clutter`): as `render_hand`, with its defaults (the clutter is one
+      fixed surface for the whole sequence).
 
     **Returns:** a `HandSequence`.
     """
@@ -219,6 +219,7 @@ def hand_sequence(
     step = check_positive_int(step, "step")
     speed = check_positive_float(speed, "speed")
     drift = check_positive_float(drift, "drift", allow_zero=True)
+    size, style = check_size(size, minimum=16), canvas_style(style, _HAND_STYLE)
     steps = [GestureStep(*s) if not isinstance(s, GestureStep) else s for s in steps]
     if not steps:
         raise ValueError("steps: expected at least one GestureStep, got none")
@@ -230,27 +231,26 @@ def hand_sequence(
             raise ValueError(f"steps: a GestureStep's fraction must be in (0, 1], got "
                              f"{st.fraction!r}")
     k_script, k_drift, k_scene, k_noise = jax.random.split(check_key(key), 4)
-    rng = _rng(k_script)
+    rng = numpy_generator(k_script)
     n_script = (n_frames - 1) * step + 1
     start = _keyframe(steps[0].gesture, rng)
     poses, labels, phase, changes = _play(steps, n_script, speed, start, rng)
     t = np.arange(n_script, dtype=np.float64)
     poses = poses.copy()
-    poses[:, 20:24] += _drift(_rng(k_drift), drift)(t)
+    poses[:, 20:24] += _drift(numpy_generator(k_drift), drift)(t)
     keep = np.arange(0, n_script, step)
     poses = poses[keep]
     # a change belongs to the first rendered frame at or after it
     changes = np.unique(np.ceil(np.asarray(changes, np.float64) / step)).astype(np.int64)
     changes = changes[changes < n_frames]
-    height, width = size
-    scene = clutter_backdrop(_rng(k_scene), (height, width), clutter, background=background,
-                             level=background + 0.4 * (foreground - background))
-    noise_rng = _rng(k_noise)
-    frames = np.empty((len(keep), height, width), np.uint8)
+    level = _clutter_level(style, _CLUTTER_CONTRAST)
+    scene = clutter_backdrop(k_scene, size, style.clutter, background=style.background,
+                             level=level)
+    noise_rng = numpy_generator(k_noise)  # one generator, drawn from frame after frame
+    frames = np.empty((len(keep),) + size, np.uint8)
     contours, tips = [], []
     for i, v in enumerate(poses):
-        f = render_hand(HandPose.from_vector(v), geometry, (height, width), rng=noise_rng,
-                        foreground=foreground, blur=blur, noise=noise, backdrop=scene)
+        f = _draw_hand(noise_rng, HandPose.from_vector(v), geometry, size, style, level, scene)
         frames[i] = f.image
         contours.append(f.contour)
         tips.append(f.tips)
@@ -267,7 +267,7 @@ def three_gesture_steps(key, n_steps: int, *, transition: int = 24, hold: int = 
     It goes round the triangle one way, then the other (flat, fist, point, flat, point,
     fist, flat, ...), so every transition appears both ways within the first six moves;
     transitions and holds vary by ±25% about `transition` and `hold` frames."""
-    rng = _rng(key)
+    rng = numpy_generator(key)
     n_steps = check_positive_int(n_steps, "n_steps")
     cycle = ("fist", "point", "flat", "point", "fist", "flat")
     steps = [GestureStep("flat", 1, _hold(rng, max(1, hold // 2), max(1, hold)))]
@@ -284,7 +284,7 @@ def training_steps(key, n_steps: int) -> list:
     gesture 4-16 frames. Each move is drawn with weight `w / (1 + u)`, `u` the times it was
     made so far and `w` 3 for a sudden move and 1 for a smooth one, never straight back where
     there is another way: so every move, and each discontinuity, recurs many times."""
-    rng = _rng(key)
+    rng = numpy_generator(key)
     n_steps = check_positive_int(n_steps, "n_steps")
     edges = SMOOTH_TRANSITIONS | SUDDEN_TRANSITIONS
     current, previous = "open", None
@@ -317,7 +317,7 @@ def hand_test_steps(key, n_steps: int, *, change_every: int = 30, jump: float = 
     (drawn from the key) and alternates between a sudden move `jump` of the way to its
     partner (`"together"`, `"side"`) and a sudden move back, holding between them; so every
     change, there or back, is about `jump` of the full discontinuity."""
-    rng = _rng(key)
+    rng = numpy_generator(key)
     n_steps = check_positive_int(n_steps, "n_steps")
     change_every = check_positive_int(change_every, "change_every", minimum=SUDDEN_FRAMES + 4)
     jump = check_positive_float(jump, "jump")

@@ -507,14 +507,8 @@ def _render_raw(key, pose, scale, centre, n_slices, slice_spacing, y, x, noise, 
 _render_raw_jit = jax.jit(_render_raw, static_argnums=(4, 5, 6, 7))
 
 
-def _as_key(key_or_seed):
-    if isinstance(key_or_seed, (int, np.integer)) and not isinstance(key_or_seed, bool):
-        return jax.random.key(int(key_or_seed))
-    return check_key(key_or_seed, "key_or_seed")
-
-
 def hand3d_volume(
-    key_or_seed,
+    key,
     pose: Hand3DPose,
     *,
     shape=DEFAULT_SHAPE,
@@ -536,7 +530,8 @@ def hand3d_volume(
     `speckle` of voxels set to 0 or 255) make the median filter of §6.2.1 necessary.
 
     **Arguments:**
-    - `key_or_seed`: a `jax.random` key or an integer seed (same seed, same scan).
+    - `key`: a `jax.random` key: the texture, the noise and the speckle (same key, same
+      scan).
     - `pose`: a `Hand3DPose`.
     - `shape`: `(Z, Y, X)` of the 1 mm volume (default `(48, 256, 256)`); the hand is placed
       by `hand3d_placement(shape)` (scaled down with smaller volumes).
@@ -545,7 +540,7 @@ def hand3d_volume(
 
     **Returns:** a `Hand3DVolume`; `raw` has `round(Z / slice_spacing)` slices (20 by default).
     """
-    key = _as_key(key_or_seed)
+    key = check_key(key)
     pose = check_pose(pose)
     shape = _check_shape(shape)
     s = check_positive_float(slice_spacing, "slice_spacing")
@@ -565,19 +560,19 @@ def hand3d_volume(
     return Hand3DVolume(np.asarray(raw), pose, s, shape, scale, centre)
 
 
-def hand3d_set(seed: int, poses=None, *, shape=DEFAULT_SHAPE, **kwargs) -> list[Hand3DVolume]:
-    """One scan per pose (default: every `HAND3D_POSES` entry, in order), seeds split from `seed`.
+def hand3d_set(key, poses=None, *, shape=DEFAULT_SHAPE, **kwargs) -> list[Hand3DVolume]:
+    """One scan per pose (default: every `HAND3D_POSES` entry, in order), the keys split
+    from `key`.
 
     **Arguments:**
-    - `seed`: integer seed.
+    - `key`: a `jax.random` key.
     - `poses`: a sequence of `Hand3DPose`s or a dict of them (default `HAND3D_POSES`).
     - `shape`, `**kwargs`: passed to `hand3d_volume`.
 
     **Returns:** a list of `Hand3DVolume`s.
     """
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ValueError(f"seed: expected an integer, got {seed!r}")
+    key = check_key(key)
     poses = HAND3D_POSES if poses is None else poses
     poses = list(poses.values()) if isinstance(poses, dict) else list(poses)
-    keys = jax.random.split(jax.random.key(int(seed)), len(poses))
+    keys = jax.random.split(key, len(poses))
     return [hand3d_volume(k, p, shape=shape, **kwargs) for k, p in zip(keys, poses)]

@@ -46,6 +46,15 @@ def _f32(value: float):
     return jnp.asarray(value, dtype=jnp.float32)
 
 
+def _check_set(key, n_train, n_test, radius, thickness):
+    """The arguments `thick_circle` and `thick_u` share, checked; the band as float32."""
+    key = check_key(key, "key")
+    n_train = check_positive_int(n_train, "n_train")
+    n_test = check_positive_int(n_test, "n_test")
+    radius, thickness = _check_band(radius, thickness)
+    return key, n_train, n_test, _f32(radius), _f32(thickness)
+
+
 def _uniform_box(key, n: int, low, high):
     low = jnp.asarray(low, dtype=jnp.float32)
     high = jnp.asarray(high, dtype=jnp.float32)
@@ -79,11 +88,9 @@ def thick_circle(
 
     **Returns:** a `PointSet(train (n_train, 2), test (n_test, 2))`.
     """
-    key = check_key(key, "key")
-    n_train = check_positive_int(n_train, "n_train")
-    n_test = check_positive_int(n_test, "n_test")
-    radius, thickness = _check_band(radius, thickness)
-    return _thick_circle(key, n_train, n_test, _f32(radius), _f32(thickness))
+    key, n_train, n_test, radius, thickness = _check_set(key, n_train, n_test, radius,
+                                                         thickness)
+    return _thick_circle(key, n_train, n_test, radius, thickness)
 
 
 @functools.partial(jax.jit, static_argnums=(1, 2))
@@ -141,12 +148,10 @@ def thick_u(
 
     **Returns:** a `PointSet(train (n_train, 2), test (n_test, 2))`.
     """
-    key = check_key(key, "key")
-    n_train = check_positive_int(n_train, "n_train")
-    n_test = check_positive_int(n_test, "n_test")
-    radius, thickness = _check_band(radius, thickness)
+    key, n_train, n_test, radius, thickness = _check_set(key, n_train, n_test, radius,
+                                                         thickness)
     arm_length = check_positive_float(arm_length, "arm_length", allow_zero=True)
-    return _thick_u(key, n_train, n_test, _f32(radius), _f32(thickness), _f32(arm_length))
+    return _thick_u(key, n_train, n_test, radius, thickness, _f32(arm_length))
 
 
 @functools.partial(jax.jit, static_argnums=(1, 2))

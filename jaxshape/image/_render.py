@@ -7,12 +7,12 @@ from the `jax.random` key only: same key, same image.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import cv2
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from .._validation import ArrayIn, check_key, check_positive_float, check_positive_int
+from .._validation import ArrayIn, check_positive_float, check_positive_int, numpy_generator
 from ..geometry import check_parts
 from ._profiles import check_xy
 
@@ -57,34 +57,77 @@ def _clutter(rng: np.random.Generator, canvas: np.ndarray, count: int, size) -> 
             _fill(canvas, [blob], value, closed=True)
 
 
-def check_canvas(size, blur, noise, clutter, background, foreground, name: str = "size"):
-    """Validate the canvas settings shared by the renderers; returns
-    `(height, width, blur, noise, clutter)`."""
+class CanvasStyle(NamedTuple):
+    """How a synthetic frame is drawn: the grey levels in `[0, 1]` of the surface
+    (`background`) and of the object (`foreground`), a Gaussian blur of s.d. `blur` px (0:
+    none), additive Gaussian noise of s.d. `noise`, and `clutter` random lines and blobs
+    behind the object. The defaults are `render_shape`'s and the mesh renderers'; each
+    renderer takes these as keywords (`**style`)."""
+
+    background: float = 0.1
+    foreground: float = 0.9
+    blur: float = 1.0
+    noise: float = 0.0
+    clutter: int = 0
+
+
+_DEFAULT_STYLE = CanvasStyle()
+
+
+def canvas_style(style: dict, defaults: CanvasStyle = _DEFAULT_STYLE) -> CanvasStyle:
+    """A renderer's `**style` keywords over `defaults`, checked: a ValueError naming an
+    unknown keyword or a bad value."""
+    unknown = sorted(set(style) - set(CanvasStyle._fields))
+    if unknown:
+        raise ValueError(f"{', '.join(unknown)}: unexpected keyword; expected one of "
+                         f"{', '.join(CanvasStyle._fields)}")
+    s = defaults._replace(**style)
+    return CanvasStyle(check_intensity(s.background, "background"),
+                       check_intensity(s.foreground, "foreground"),
+                       check_positive_float(s.blur, "blur", allow_zero=True),
+                       check_positive_float(s.noise, "noise", allow_zero=True),
+                       check_positive_int(s.clutter, "clutter", minimum=0))
+
+
+def check_intensity(v, name: str) -> float:
+    """A grey level in `[0, 1]`."""
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        f = float("nan")
+    if not (np.isfinite(f) and 0.0 <= f <= 1.0):
+        raise ValueError(f"{name}: expected an intensity in [0, 1], got {v!r}")
+    return f
+
+
+def check_size(size, name: str = "size", minimum: int = 1) -> tuple[int, int]:
+    """An image size `(height, width)`, each at least `minimum` pixels."""
     if len(size) != 2:
         raise ValueError(f"{name}: expected (height, width), got {size!r}")
-    height = check_positive_int(size[0], f"{name}[0] (height)")
-    width = check_positive_int(size[1], f"{name}[1] (width)")
-    blur = check_positive_float(blur, "blur", allow_zero=True)
-    noise = check_positive_float(noise, "noise", allow_zero=True)
-    clutter = check_positive_int(clutter, "clutter", minimum=0)
-    for label, v in (("background", background), ("foreground", foreground)):
-        if not (np.isfinite(float(v)) and 0.0 <= float(v) <= 1.0):
-            raise ValueError(f"{label}: expected an intensity in [0, 1], got {v!r}")
-    return height, width, blur, noise, clutter
+    return (check_positive_int(size[0], f"{name}[0] (height)", minimum=minimum),
+            check_positive_int(size[1], f"{name}[1] (width)", minimum=minimum))
 
 
-def finish_canvas(canvas: np.ndarray, size, blur: float, noise: float,
+def finish_canvas(canvas: np.ndarray, size, style: CanvasStyle,
                   rng: np.random.Generator) -> np.ndarray:
-    """Down-sample a supersampled canvas to `size` (area averaging: anti-aliasing), blur it,
-    add Gaussian noise and clip to [0, 1]."""
+    """Down-sample a supersampled canvas to `size` (area averaging: anti-aliasing), blur and
+    add noise as `style` says (`blur_and_noise`), and clip to [0, 1]."""
     height, width = size
     image = cv2.resize(canvas, (width, height), interpolation=cv2.INTER_AREA)
+    image = blur_and_noise(image, style.blur, style.noise, rng)
+    return np.clip(image, 0.0, 1.0).astype(np.float32)
+
+
+def blur_and_noise(image: np.ndarray, blur: float, noise: float,
+                   rng: np.random.Generator) -> np.ndarray:
+    """A float32 frame blurred by a Gaussian of s.d. `blur` px (0: none; replicated border)
+    and with Gaussian noise of s.d. `noise` added (drawn from `rng`), not clipped."""
     if blur > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur, sigmaY=blur,
                                  borderType=cv2.BORDER_REPLICATE)
     if noise > 0:
         image = image + rng.normal(0.0, noise, image.shape).astype(np.float32)
-    return np.clip(image, 0.0, 1.0).astype(np.float32)
+    return image
 
 
 def render_shape(
@@ -93,13 +136,9 @@ def render_shape(
     size: tuple[int, int] = (240, 320),
     *,
     closed: bool = True,
-    blur: float = 1.0,
-    noise: float = 0.0,
     contrast: float = 1.0,
-    background: float = 0.1,
-    foreground: float = 0.9,
-    clutter: int = 0,
     parts=None,
+    **style,
 ) -> np.ndarray:
     """A synthetic grey image of a shape: a filled polygon on a plain dark background.
 
@@ -116,29 +155,29 @@ def render_shape(
     - `key`: a `jax.random` key (clutter and noise).
     - `shape`: `(N, 2)` landmarks, `N >= 2` (`>= 3` for a closed shape).
     - `size`: `(height, width)` of the image.
-    - `closed`, `blur`, `noise`, `contrast`, `background`, `foreground`, `clutter`: as above.
+    - `closed`, `contrast`: as above.
     - `parts`: optional `(start, stop)` landmark ranges, each drawn as a polygon of its own
       (their union is filled), e.g. the four outlines of the 49-landmark lamp.
+    - `style`: the keywords `background` (default 0.1), `foreground` (0.9), `blur` (1.0),
+      `noise` (0.0) and `clutter` (0), as above.
 
     **Returns:** `(height, width)` float32 NumPy image in `[0, 1]`, indexed `[row, col]`.
     """
-    key = check_key(key)
+    rng = numpy_generator(key)
     shape = np.asarray(check_xy(shape, "shape", rank=2), dtype=np.float64)
     if shape.shape[0] < (3 if closed else 2):
         raise ValueError(
             f"shape: expected at least {3 if closed else 2} landmarks, got {shape.shape[0]}"
         )
-    height, width, blur, noise, clutter = check_canvas(size, blur, noise, clutter, background,
-                                                       foreground)
+    height, width = check_size(size)
+    style = canvas_style(style)
     contrast = check_positive_float(contrast, "contrast", allow_zero=True)
 
-    seed = np.asarray(jax.random.bits(key, (4,), dtype=jnp.uint32))
-    rng = np.random.default_rng([int(s) for s in seed])
-    canvas = np.full((height * _SUPERSAMPLE, width * _SUPERSAMPLE), float(background), np.float32)
-    _clutter(rng, canvas, clutter, (height, width))
-    value = float(background) + contrast * (float(foreground) - float(background))
+    canvas = np.full((height * _SUPERSAMPLE, width * _SUPERSAMPLE), style.background, np.float32)
+    _clutter(rng, canvas, style.clutter, (height, width))
+    value = style.background + contrast * (style.foreground - style.background)
     parts = check_parts(parts, shape.shape[0])
     pieces = [shape] if parts is None else [shape[a:b] for a, b in parts]
     for piece in pieces:  # one call per polygon: fillPoly alternates fill where they overlap
         _fill(canvas, [piece], value, closed, thickness=0 if closed else 2)
-    return finish_canvas(canvas, (height, width), blur, noise, rng)
+    return finish_canvas(canvas, (height, width), style, rng)

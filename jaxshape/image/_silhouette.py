@@ -235,48 +235,86 @@ def _mask(img: np.ndarray, threshold, open_radius: int, close_radius: int,
     return _Mask((labels == best).astype(np.uint8), t, area, centroids[best].astype(np.float64))
 
 
-def silhouette_mask(
-    frame: ArrayIn,
-    threshold: str | float = "otsu",
-    *,
-    channel: str = "grey",
-    polarity: str = "bright",
-    open_radius: int = 1,
-    close_radius: int = 0,
-    min_area: int = 100,
-) -> tuple[np.ndarray, float]:
+class _Options(NamedTuple):
+    """The silhouette options and their defaults (the module docstring and `extract_silhouette`
+    say what each does); the first six are `silhouette_mask`'s."""
+
+    threshold: str | float = "otsu"
+    channel: str = "grey"
+    polarity: str = "bright"
+    open_radius: int = 1
+    close_radius: int = 0
+    min_area: int = 100
+    entry: str | None = "bottom"
+    subpixel: bool = True
+    start_direction: tuple | np.ndarray = (0.0, 1.0)  # a unit ndarray once checked
+
+
+_MASK_OPTIONS = _Options._fields[:6]
+
+
+def _options(options: dict, allowed: tuple = _Options._fields) -> _Options:
+    """`options` over the defaults, checked: a ValueError naming an unknown keyword or a bad
+    value."""
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise ValueError(f"{', '.join(unknown)}: unexpected keyword; expected one of "
+                         f"{', '.join(allowed)}")
+    o = _Options()._replace(**options)
+    if o.entry is not None:
+        _check_choice(o.entry, "entry", ENTRY_EDGES + (None,))
+    _check_choice(o.channel, "channel", CHANNELS)
+    _check_choice(o.polarity, "polarity", POLARITIES)
+    if not isinstance(o.threshold, str):
+        _threshold_value(np.zeros((1, 1), np.float32), o.threshold)  # validate the number
+    elif o.threshold != "otsu":
+        raise ValueError(f"threshold: expected 'otsu' or a number in (0, 1), got {o.threshold!r}")
+    direction = np.asarray(o.start_direction, dtype=np.float64)
+    if direction.shape != (2,) or not np.all(np.isfinite(direction)) or not direction.any():
+        raise ValueError(
+            f"start_direction: expected a non-zero finite (dx, dy), got {o.start_direction!r}"
+        )
+    return o._replace(
+        open_radius=check_positive_int(o.open_radius, "open_radius", minimum=0),
+        close_radius=check_positive_int(o.close_radius, "close_radius", minimum=0),
+        min_area=check_positive_int(o.min_area, "min_area"), subpixel=bool(o.subpixel),
+        start_direction=direction / np.linalg.norm(direction),
+    )
+
+
+def _channel_mask(frame, o: _Options) -> tuple[np.ndarray, _Mask, float]:
+    """Steps 1-3: the channel (inverted for a dark object), the largest object's mask, and
+    the threshold in the channel's own units."""
+    img = to_channel(frame, o.channel)
+    if o.polarity == "dark":
+        img = 1.0 - img
+    m = _mask(img, o.threshold, o.open_radius, o.close_radius, o.min_area)
+    return img, m, (m.threshold if o.polarity == "bright" else 1.0 - m.threshold)
+
+
+def silhouette_mask(frame: ArrayIn, threshold: str | float = "otsu",
+                    **options) -> tuple[np.ndarray, float]:
     """The binary mask of the largest object in a frame (steps 1-3 of the module docstring).
 
     **Arguments:**
     - `frame`: `(H, W)` or `(H, W, 3)` BGR, uint8 or float in `[0, 1]` (see `to_channel`).
     - `threshold`: `"otsu"` (Otsu's method on the channel, default) or a fixed level in
       `(0, 1)`; the object is the pixels above it (below it for `polarity="dark"`).
-    - `channel`: see `to_channel`.
-    - `polarity`: `"bright"` object on a dark background (default, as the thesis's hand on a
-      black surface) or `"dark"`.
-    - `open_radius`, `close_radius`: radii in pixels of the elliptical structuring elements of
-      a morphological opening, then closing (0: none).
-    - `min_area`: an object smaller than this many pixels counts as no object.
+    - `options`, keywords:
+      - `channel`: see `to_channel` (default `"grey"`).
+      - `polarity`: `"bright"` object on a dark background (default, as the thesis's hand on
+        a black surface) or `"dark"`.
+      - `open_radius`, `close_radius`: radii in pixels of the elliptical structuring
+        elements of a morphological opening, then closing (0: none; defaults 1 and 0).
+      - `min_area`: an object smaller than this many pixels counts as no object (default
+        100).
 
     **Returns:** `(mask, threshold)`: `(H, W)` bool, True on the largest object only (all
     False when there is none), and the threshold used in the channel's `[0, 1]` units (NaN
     when Otsu's classes are under `OTSU_MIN_CONTRAST` apart: no object).
     """
-    img, opts = _prepare(frame, channel, polarity, open_radius, close_radius, min_area)
-    m = _mask(img, threshold, *opts)
-    t = m.threshold if polarity == "bright" else 1.0 - m.threshold
+    _, m, t = _channel_mask(frame, _options({"threshold": threshold, **options}, _MASK_OPTIONS))
     return m.mask.astype(bool), t
-
-
-def _prepare(frame, channel, polarity, open_radius, close_radius, min_area):
-    _check_choice(polarity, "polarity", POLARITIES)
-    open_radius = check_positive_int(open_radius, "open_radius", minimum=0)
-    close_radius = check_positive_int(close_radius, "close_radius", minimum=0)
-    min_area = check_positive_int(min_area, "min_area")
-    img = to_channel(frame, channel)
-    if polarity == "dark":
-        img = 1.0 - img
-    return img, (open_radius, close_radius, min_area)
 
 
 # ------------------------------------------------------------------------ contour geometry
@@ -399,58 +437,16 @@ def _start_at(contour: np.ndarray, i: int, point: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------ extraction
 
 
-class _Options(NamedTuple):
-    n_landmarks: int
-    entry: str | None
-    threshold: object
-    polarity: str
-    channel: str
-    open_radius: int
-    close_radius: int
-    min_area: int
-    subpixel: bool
-    start_direction: np.ndarray
-
-
-def _options(n_landmarks, entry, threshold, channel, polarity, open_radius, close_radius,
-             min_area, subpixel, start_direction) -> _Options:
-    n_landmarks = check_positive_int(n_landmarks, "n_landmarks", minimum=3)
-    if entry is not None:
-        _check_choice(entry, "entry", ENTRY_EDGES + (None,))
-    _check_choice(channel, "channel", CHANNELS)
-    _check_choice(polarity, "polarity", POLARITIES)
-    if not isinstance(threshold, str):
-        _threshold_value(np.zeros((1, 1), np.float32), threshold)  # validate the number
-    elif threshold != "otsu":
-        raise ValueError(f"threshold: expected 'otsu' or a number in (0, 1), got {threshold!r}")
-    direction = np.asarray(start_direction, dtype=np.float64)
-    if direction.shape != (2,) or not np.all(np.isfinite(direction)) or not direction.any():
-        raise ValueError(
-            f"start_direction: expected a non-zero finite (dx, dy), got {start_direction!r}"
-        )
-    return _Options(
-        n_landmarks, entry, threshold, polarity, channel,
-        check_positive_int(open_radius, "open_radius", minimum=0),
-        check_positive_int(close_radius, "close_radius", minimum=0),
-        check_positive_int(min_area, "min_area"), bool(subpixel),
-        direction / np.linalg.norm(direction),
-    )
-
-
 def _failed(n: int, status: str, t: float, area: int, contour=None, closed=True):
     contour = np.zeros((0, 2)) if contour is None else contour
     return Silhouette(np.full((n, 2), np.nan), contour, status, closed, t, area)
 
 
-def _extract(frame, o: _Options, previous_start=None) -> Silhouette:
-    img = to_channel(frame, o.channel)
-    if o.polarity == "dark":
-        img = 1.0 - img
-    m = _mask(img, o.threshold, o.open_radius, o.close_radius, o.min_area)
-    t_out = m.threshold if o.polarity == "bright" else 1.0 - m.threshold
+def _extract(frame, n_landmarks: int, o: _Options, previous_start=None) -> Silhouette:
+    img, m, t_out = _channel_mask(frame, o)
     closed = o.entry is None
     if m.area == 0:
-        return _failed(o.n_landmarks, "empty", t_out, 0, closed=closed)
+        return _failed(n_landmarks, "empty", t_out, 0, closed=closed)
     found, _ = cv2.findContours(m.mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     chain = max(found, key=len).reshape(-1, 2).astype(np.float64)
     if _signed_area(chain) < 0:
@@ -468,7 +464,7 @@ def _extract(frame, o: _Options, previous_start=None) -> Silhouette:
         return _refine(img, m.threshold, points, _normals(points, is_closed))
 
     if others.any():
-        return _failed(o.n_landmarks, "cut", t_out, m.area, refined(chain, True), closed)
+        return _failed(n_landmarks, "cut", t_out, m.area, refined(chain, True), closed)
     if entry is None:
         contour = refined(chain, True)
         if previous_start is not None:
@@ -476,13 +472,13 @@ def _extract(frame, o: _Options, previous_start=None) -> Silhouette:
         else:
             i, p = _ray_start(contour, m.centroid, o.start_direction)
         contour = _start_at(contour, i, p)
-        lm = _resample(contour, o.n_landmarks, closed=True)
+        lm = _resample(contour, n_landmarks, closed=True)
         return Silhouette(lm, contour, "ok", True, t_out, m.area)
     runs = _runs(flags[entry])
     if not runs:
-        return _failed(o.n_landmarks, "detached", t_out, m.area, refined(chain, True), False)
+        return _failed(n_landmarks, "detached", t_out, m.area, refined(chain, True), False)
     if len(runs) > 1:
-        return _failed(o.n_landmarks, "cut", t_out, m.area, refined(chain, True), False)
+        return _failed(n_landmarks, "cut", t_out, m.area, refined(chain, True), False)
     first, last = runs[0]
     # clockwise on screen the chain runs along the cut from `first` to `last`; the open
     # contour leaves the edge at `last` and comes back at `first`
@@ -490,7 +486,7 @@ def _extract(frame, o: _Options, previous_start=None) -> Silhouette:
     order = (last + np.arange((first - last) % n_chain + 1)) % n_chain
     points = chain[order]
     if len(points) < 3:
-        return _failed(o.n_landmarks, "detached", t_out, m.area, refined(chain, True), False)
+        return _failed(n_landmarks, "detached", t_out, m.area, refined(chain, True), False)
     if o.subpixel:
         normals = _normals(points, False)
         # the two ends sit on the edge row/column: move them along it, outwards
@@ -499,24 +495,11 @@ def _extract(frame, o: _Options, previous_start=None) -> Silhouette:
             s = np.sign(normals[end] @ along) or (1.0 if end else -1.0)
             normals[end] = s * along
         points = _refine(img, m.threshold, points, normals)
-    lm = _resample(points, o.n_landmarks, closed=False)
+    lm = _resample(points, n_landmarks, closed=False)
     return Silhouette(lm, points, "ok", False, t_out, m.area)
 
 
-def extract_silhouette(
-    frame: ArrayIn,
-    n_landmarks: int = 100,
-    *,
-    entry: str | None = "bottom",
-    threshold: str | float = "otsu",
-    channel: str = "grey",
-    polarity: str = "bright",
-    open_radius: int = 1,
-    close_radius: int = 0,
-    min_area: int = 100,
-    subpixel: bool = True,
-    start_direction=(0.0, 1.0),
-) -> Silhouette:
+def extract_silhouette(frame: ArrayIn, n_landmarks: int = 100, **options) -> Silhouette:
     """Landmarks on the boundary of the largest object in one frame (Heap 1998, §4.1).
 
     See the module docstring for the steps, the start point, the direction and the status.
@@ -524,64 +507,58 @@ def extract_silhouette(
     **Arguments:**
     - `frame`: `(H, W)` grey or `(H, W, 3)` BGR image, uint8 or float in `[0, 1]`.
     - `n_landmarks`: how many landmarks (default 100, the thesis's).
-    - `entry`: the image edge the object enters from (`"bottom"`, `"top"`, `"left"`,
-      `"right"`): an open contour with the cut left out; or `None`: a free object, closed
-      contour.
-    - `threshold`, `channel`, `polarity`, `open_radius`, `close_radius`, `min_area`: as
-      `silhouette_mask`.
-    - `subpixel`: refine the boundary to the threshold crossing (default); False keeps the
-      boundary pixels' centres.
-    - `start_direction`: `(dx, dy)` of the ray that picks a closed contour's start.
+    - `options`, keywords:
+      - `entry`: the image edge the object enters from (`"bottom"`, the default, `"top"`,
+        `"left"`, `"right"`): an open contour with the cut left out; or `None`: a free
+        object, closed contour.
+      - `threshold` (default `"otsu"`), `channel` (`"grey"`), `polarity` (`"bright"`),
+        `open_radius` (1), `close_radius` (0), `min_area` (100): as `silhouette_mask`.
+      - `subpixel`: refine the boundary to the threshold crossing (default True); False
+        keeps the boundary pixels' centres.
+      - `start_direction`: `(dx, dy)` of the ray that picks a closed contour's start
+        (default `(0, 1)`, straight down).
 
     **Returns:** a `Silhouette`.
     """
-    o = _options(n_landmarks, entry, threshold, channel, polarity, open_radius, close_radius,
-                 min_area, subpixel, start_direction)
-    return _extract(frame, o)
+    n_landmarks = check_positive_int(n_landmarks, "n_landmarks", minimum=3)
+    return _extract(frame, n_landmarks, _options(options))
 
 
 def extract_silhouettes(
     frames: Iterable,
     n_landmarks: int = 100,
     *,
-    entry: str | None = "bottom",
-    threshold: str | float = "otsu",
-    channel: str = "grey",
-    polarity: str = "bright",
-    open_radius: int = 1,
-    close_radius: int = 0,
-    min_area: int = 100,
-    subpixel: bool = True,
-    start_direction=(0.0, 1.0),
     follow_start: bool = False,
     progress: bool = False,
+    **options,
 ) -> Silhouettes:
     """`extract_silhouette` over a sequence: the automatic training data of §4.4.4.
 
     **Arguments:**
     - `frames`: a `(E, H, W)` / `(E, H, W, 3)` array or any iterable of frames (e.g.
       `image.iter_frames(path)`), read once, in order.
+    - `n_landmarks`, `options`: as `extract_silhouette`.
     - `follow_start`: for closed contours (`entry=None`), start each frame at the boundary
       point nearest the previous `"ok"` frame's start instead of the ray rule (so the start
       cannot jump to another branch of the ray).
     - `progress`: show a tqdm progress bar.
-    - the rest: as `extract_silhouette`.
 
     **Returns:** a `Silhouettes` with one row per frame; `frame_index` counts from 0.
 
     **Raises:** `ValueError` when `frames` holds no frame.
     """
-    o = _options(n_landmarks, entry, threshold, channel, polarity, open_radius, close_radius,
-                 min_area, subpixel, start_direction)
+    n_landmarks = check_positive_int(n_landmarks, "n_landmarks", minimum=3)
+    o = _options(options)
     if progress:
         from tqdm.auto import tqdm
 
         total = len(frames) if hasattr(frames, "__len__") else None
         frames = tqdm(frames, total=total, desc="silhouettes", unit="frame")
+    follow = follow_start and o.entry is None
     results = []
     previous = None
     for frame in frames:
-        s = _extract(frame, o, previous if (follow_start and entry is None) else None)
+        s = _extract(frame, n_landmarks, o, previous if follow else None)
         if s.status == "ok":
             previous = s.landmarks[0]
         results.append(s)
@@ -595,8 +572,21 @@ def extract_silhouettes(
         status=status,
         frame_index=np.arange(len(results), dtype=np.int64),
         contours=tuple(r.contour for r in results),
-        closed=entry is None,
+        closed=o.entry is None,
     )
+
+
+def _polyline_segments(contour, points, closed: bool):
+    """Checked `points` `(K, 2)` and the polyline's segments: starts `a` and vectors `e`."""
+    c = np.asarray(contour, dtype=np.float64)
+    q = np.asarray(points, dtype=np.float64)
+    if c.ndim != 2 or c.shape[1] != 2 or len(c) < 2:
+        raise ValueError(f"contour: expected an (M, 2) polyline, M >= 2, got shape {c.shape}")
+    if q.ndim != 2 or q.shape[1] != 2:
+        raise ValueError(f"points: expected shape (K, 2), got {q.shape}")
+    if closed:
+        c = np.concatenate([c, c[:1]])
+    return q, c[:-1], c[1:] - c[:-1]
 
 
 def arc_length_positions(contour: ArrayIn, points: ArrayIn, closed: bool = False) -> np.ndarray:
@@ -611,15 +601,7 @@ def arc_length_positions(contour: ArrayIn, points: ArrayIn, closed: bool = False
 
     **Returns:** `(K,)` float64 distances from the polyline's first vertex.
     """
-    c = np.asarray(contour, dtype=np.float64)
-    q = np.asarray(points, dtype=np.float64)
-    if c.ndim != 2 or c.shape[1] != 2 or len(c) < 2:
-        raise ValueError(f"contour: expected an (M, 2) polyline, M >= 2, got shape {c.shape}")
-    if q.ndim != 2 or q.shape[1] != 2:
-        raise ValueError(f"points: expected shape (K, 2), got {q.shape}")
-    if closed:
-        c = np.concatenate([c, c[:1]])
-    a, e = c[:-1], c[1:] - c[:-1]
+    q, a, e = _polyline_segments(contour, points, closed)
     seg = np.linalg.norm(e, axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     ee = np.where(seg > 0, seg**2, 1.0)
@@ -632,15 +614,7 @@ def arc_length_positions(contour: ArrayIn, points: ArrayIn, closed: bool = False
 
 def distance_to_polyline(points: ArrayIn, contour: ArrayIn, closed: bool = True) -> np.ndarray:
     """The distance from each point to a polyline (closed by default): `(K,)` float64."""
-    c = np.asarray(contour, dtype=np.float64)
-    q = np.asarray(points, dtype=np.float64)
-    if c.ndim != 2 or c.shape[1] != 2 or len(c) < 2:
-        raise ValueError(f"contour: expected an (M, 2) polyline, M >= 2, got shape {c.shape}")
-    if q.ndim != 2 or q.shape[1] != 2:
-        raise ValueError(f"points: expected shape (K, 2), got {q.shape}")
-    if closed:
-        c = np.concatenate([c, c[:1]])
-    a, e = c[:-1], c[1:] - c[:-1]
+    q, a, e = _polyline_segments(contour, points, closed)
     ee = np.sum(e * e, axis=1)
     ee = np.where(ee > 0, ee, 1.0)
     out = np.empty(len(q))

@@ -26,18 +26,26 @@ from ._profiles import (
 from ._profiles import _pack as pack
 from ._pyramid import pyramid_levels
 from ._render import _SUPERSAMPLE as SUPERSAMPLE
+from ._render import (
+    CanvasStyle,
+    blur_and_noise,
+    canvas_style,
+    check_intensity,
+    check_size,
+    finish_canvas,
+)
 from ._render import _clutter as draw_clutter
 from ._render import _fill as fill_polygons
-from ._render import check_canvas, finish_canvas
 from ._volume import _pack_volume as pack_volume
 from ._volume import _sample_packed as sample_packed_volume
 from ._volume import check_volume
 
 __all__ = [
-    "PackedImage", "SUPERSAMPLE", "as_packed", "check_canvas", "check_image",
-    "check_polarity", "check_profile_args", "check_volume", "compiled_fitness", "draw_clutter",
-    "edge_image", "edge_strength_image", "edges_from_profiles", "fill_polygons", "finish_canvas",
-    "fitness_impl", "gaussian_taps", "half_length", "margin_for", "pack", "pack_volume",
-    "peak_changes", "profile_offsets", "profile_points", "profiles_along", "pyramid_levels",
-    "sample_packed_volume", "smooth_axis", "strongest_edges_packed",
+    "CanvasStyle", "PackedImage", "SUPERSAMPLE", "as_packed", "blur_and_noise", "canvas_style",
+    "check_image", "check_intensity", "check_polarity", "check_profile_args", "check_size",
+    "check_volume", "compiled_fitness", "draw_clutter", "edge_image", "edge_strength_image",
+    "edges_from_profiles", "fill_polygons", "finish_canvas", "fitness_impl", "gaussian_taps",
+    "half_length", "margin_for", "pack", "pack_volume", "peak_changes", "profile_offsets",
+    "profile_points", "profiles_along", "pyramid_levels", "sample_packed_volume", "smooth_axis",
+    "strongest_edges_packed",
 ]

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all demo test lint reproduce .venv clean
+.PHONY: all demo test lint docs reproduce .venv clean
 all: test
 
 # `make .venv` alone: create the virtual environment if missing and install the project with
@@ -19,6 +19,9 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/jaxshape demo
+
+docs: $(STAMP)
+	$(BIN)/python docs/api.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check jaxshape tests benchmarks

@@ -62,6 +62,8 @@ def to_cylindrical(rel: Float[Array, "*b 3"], frame: Float[Array, "*b 3 3"]):
 
 
 def from_cylindrical(q: Float[Array, "*b 3"], frame: Float[Array, "*b 3 3"]):
+    """The offset whose cylindrical coordinates `(ρ, θ, z)` in the local frame are `q`: the
+    inverse of `to_cylindrical`."""
     loc = jnp.stack([q[..., 0] * jnp.cos(q[..., 1]), q[..., 0] * jnp.sin(q[..., 1]), q[..., 2]],
                     axis=-1)
     return jnp.einsum("...ji,...j->...i", frame, loc)
@@ -78,6 +80,8 @@ def to_spherical(rel: Float[Array, "*b 3"], frame: Float[Array, "*b 3 3"]):
 
 
 def from_spherical(q: Float[Array, "*b 3"], frame: Float[Array, "*b 3 3"]):
+    """The offset whose spherical coordinates `(r, θ, φ)` in the local frame are `q`: the
+    inverse of `to_spherical`."""
     r, theta, phi = q[..., 0], q[..., 1], q[..., 2]
     loc = jnp.stack([r * jnp.cos(phi) * jnp.cos(theta), r * jnp.cos(phi) * jnp.sin(theta),
                      r * jnp.sin(phi)], axis=-1)

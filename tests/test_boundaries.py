@@ -114,8 +114,11 @@ def test_hpdm_constraints_are_idempotent_on_and_near_patch_boundaries(
             assert once.dtype == dtype
             np.testing.assert_array_equal(twice, once, err_msg=f"{name} {method} {dtype}")
             # a point on the boundary (to rounding), in the subspace, stays where it is; the
-            # hyperellipsoid lies inside the hypercuboid, so "nearest" keeps both kinds
-            on_boundary = factor <= 1.0 + 3e-7 and off <= 1e-7
+            # hyperellipsoid lies inside the hypercuboid, so "nearest" keeps both kinds. A
+            # factor of 1 + 3e-7 is a few ulps out in float32 but far outside float64's
+            # rounding, where the constraint rightly moves it onto the boundary.
+            reach = 3e-7 if dtype == np.float32 else 0.0
+            on_boundary = factor <= 1.0 + reach and off <= 1e-7
             if on_boundary and (method == "nearest" or shape == "ellipsoid"):
                 np.testing.assert_array_equal(once, point.astype(dtype),
                                               err_msg=f"{name} {method} {dtype}")

@@ -4,7 +4,9 @@ case must be rejected clearly) and `benchmarks/robustness.py` (which counts them
 Each case calls one public entry point with one thing wrong. A case passes when the call
 raises `ValueError` (or a subclass) whose message names `argument` and, for array and
 number arguments, says what was expected and what came (`expected ... got ...`). File
-cases name the file instead, and a missing file may raise `FileNotFoundError` naming it.
+cases name the file instead, and a missing file may raise `FileNotFoundError` naming it; a
+keyword given to the wrong entry point (a measurement setting passed to the ASM search
+rather than in its `ContourMeasure`) names the keyword and where it belongs.
 Command-line cases run `jaxshape.cli.main` in this process: they pass when it exits with
 code 1 and its message names the option (or file). The fixtures are small and built once.
 """
@@ -279,6 +281,16 @@ def cases(fx: Fixtures) -> list[Case]:
         lambda: image.extract_silhouette(np.zeros((64, 80), np.uint8), 2))
     add("image", "read_frames", "missing.mp4", "a missing video",
         lambda: image.read_frames(os.path.join(fx.folder, "missing.mp4")), True)
+    add("image", "ContourMeasure", "n_samples", "an even number of samples",
+        lambda: image.ContourMeasure(n_samples=4))
+    add("image", "ContourMeasure", "smooth", "a negative smoothing",
+        lambda: image.ContourMeasure(smooth=-1))
+    add("image", "ContourMeasure", "spacing", "zero spacing",
+        lambda: image.ContourMeasure(spacing=0.0))
+    add("image", "ContourMeasure", "polarity", "a polarity of 2",
+        lambda: image.ContourMeasure(polarity=2))
+    add("image", "ContourMeasure.prepare", "image", "a NaN pixel",
+        lambda: image.ContourMeasure().prepare(np.where(np.eye(64, 80) > 0, np.nan, fx.image)))
     # fit
     add("fit", "asm", "model", "an array where a model is needed",
         lambda: fit.asm(lamp()[0], fx.image, fx.pose))
@@ -298,17 +310,25 @@ def cases(fx: Fixtures) -> list[Case]:
         lambda: fit.refine(fx.pdm, fx.image, fx.pose, energy="entropy"))
     add("fit", "refine", "solver", "an unknown solver",
         lambda: fit.refine(fx.pdm, fx.image, fx.pose, solver="newton"))
-    add("fit", "prepare_image", "image", "a NaN pixel",
-        lambda: fit.prepare_image(np.where(np.eye(64, 80) > 0, np.nan, fx.image)))
+    add("fit", "asm", "n_samples", "a measurement setting given to the search",
+        lambda: fit.asm(fx.pdm, fx.image, fx.pose, n_samples=21), True)
+    add("fit", "asm", "measure", "a string where a ContourMeasure is needed",
+        lambda: fit.asm(fx.pdm, fx.image, fx.pose, measure="x"))
     # track
     add("track", "Condensation", "n_particles", "zero particles",
         lambda: track.Condensation(fx.pdm, track.FokkerPlanck.untrained(fx.pdm), 0))
-    add("track", "Condensation", "resampling", "an unknown resampler",
+    add("track", "CondensationOptions", "resampling", "an unknown resampler",
+        lambda: track.CondensationOptions(resampling="roulette"))
+    add("track", "CondensationOptions", "likelihood", "an unknown likelihood",
+        lambda: track.CondensationOptions(likelihood="x"))
+    add("track", "CondensationOptions", "reseed", "a reseeded fraction of 1",
+        lambda: track.CondensationOptions(reseed=1.0))
+    add("track", "Condensation", "measure", "a string where a ContourMeasure is needed",
         lambda: track.Condensation(fx.pdm, track.FokkerPlanck.untrained(fx.pdm), 8,
-                                   resampling="roulette"))
-    add("track", "Condensation", "likelihood", "an unknown likelihood",
+                                   measure="x"))
+    add("track", "Condensation", "options", "a dict where CondensationOptions are needed",
         lambda: track.Condensation(fx.pdm, track.FokkerPlanck.untrained(fx.pdm), 8,
-                                   likelihood="psychic"))
+                                   options={"likelihood": "exponential"}))
     add("track", "Condensation.run", "key", "an int where a key is needed",
         lambda: fx.tracker.run(0, np.zeros((2, 64, 80), np.float32)))
     add("track", "Condensation.run", "frames", "a rank-2 frame array",

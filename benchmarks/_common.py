@@ -69,7 +69,7 @@ def time_call(fn, *args, repeats: int = 9, inner: int = 1) -> dict:
 def write_json(path: str | None, payload: dict) -> None:
     if not path:
         return
-    from jaxshape.io import atomic_write
+    from jaxshape.io.internal import atomic_write
 
     payload = dict(payload)
     payload.setdefault("machine", machine())

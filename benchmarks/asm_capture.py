@@ -75,20 +75,20 @@ def _batch_pose(rows, poses):
                         jnp.asarray(a, jnp.float32))
 
 
-def _run_method(spec, model, frames, scene_of, starts, closed, parts, unit, levels):
-    """Final shapes `(S, N, 2)`, iterations `(S,)` and the warm time of one call for all."""
+def _run_method(spec, model, frames, scene_of, starts, measure, unit, levels):
+    """Final shapes `(S, N, 2)`, iterations `(S,)` and the warm time of one call for all.
+    ASM and refinement measure the frames alike (`measure`: the scene's contour)."""
     b0 = jnp.zeros((starts.scale.shape[0], model.n_params), jnp.float32)
     if spec["kind"] == "asm":
-        opts = fit.ASMOptions(n_iter=30, weighting=spec["weighting"], closed=closed, parts=parts,
-                              tol=0.2)
-        prepared = [fit.prepare_image(f, levels=levels) for f in frames]
+        opts = fit.ASMOptions(n_iter=30, weighting=spec["weighting"], tol=0.2)
+        prepared = [measure.prepare(f, levels) for f in frames]
         stacked = jax.tree.map(lambda *a: jnp.stack(a), *prepared)
 
         @eqx.filter_jit
         def call(m, imgs, idx, poses, b):
             def one(i, p, bb):
                 img = jax.tree.map(lambda leaf: leaf[i], imgs)
-                return fit.asm_search(m, img, p, bb, opts)
+                return fit.asm_search(m, measure, img, p, bb, opts)
             r = jax.vmap(one)(idx, poses, b)
             return r.shape, jnp.sum(r.n_iter, axis=-1)
 
@@ -101,9 +101,8 @@ def _run_method(spec, model, frames, scene_of, starts, closed, parts, unit, leve
                 if sel.size == 0:
                     continue
                 p = jax.tree.map(lambda leaf, sel=sel: leaf[sel], poses)
-                r = fit.refine_many(m, frames_[k], p, b[sel], energy=spec["energy"],
-                                    solver=spec["solver"], closed=closed, parts=parts,
-                                    n_steps=100)
+                r = fit.refine_many(m, frames_[k], p, b[sel], measure=measure,
+                                    energy=spec["energy"], solver=spec["solver"], n_steps=100)
                 shapes.append((sel, r.shape))
                 steps.append((sel, r.n_steps))
             out = jnp.zeros((idx.shape[0],) + model.mean.shape)
@@ -158,7 +157,8 @@ def lamp_scene(key, quick):
         frames.append(image.render_shape(jax.random.fold_in(k_img, i), X, (240, 320),
                                          blur=1.0, noise=0.02, parts=LAMP_PARTS))
     return dict(name="lamp", model=pdm, frames=frames, poses=poses, truth=np.stack(truth),
-                closed=True, parts=LAMP_PARTS, unit=1.0, threshold=2.0, levels=2,
+                measure=image.ContourMeasure(parts=LAMP_PARTS), unit=1.0, threshold=2.0,
+                levels=2,
                 floor=_floor(pdm, np.stack(truth), 1.0))
 
 
@@ -193,7 +193,8 @@ def imm_scenes(quick):
             poses.append(pose.inverse())
             truth.append(np.asarray(X) * 2)
         out.append(dict(name=f"imm_person{person}", model=pdm, frames=frames, poses=poses,
-                        truth=np.stack(truth), closed=False, parts=None, unit=2.0,
+                        truth=np.stack(truth), measure=image.ContourMeasure(closed=False),
+                        unit=2.0,
                         threshold=6.0, levels=1, floor=_floor(pdm, np.stack(truth) / 2, 2.0)))
     return out
 
@@ -207,8 +208,8 @@ def run_scene(key, scene, methods, offsets_px, offsets_deg, trials):
     print(f"  {scene['name']}: best-fit floor {np.median(scene['floor']):.2f} px (median)")
     for name in methods:
         shapes, iters, timing = _run_method(
-            METHODS[name], scene["model"], scene["frames"], scene_of, starts, scene["closed"],
-            scene["parts"], scene["unit"], scene["levels"])
+            METHODS[name], scene["model"], scene["frames"], scene_of, starts, scene["measure"],
+            scene["unit"], scene["levels"])
         err = np.mean(np.linalg.norm(shapes - truth, axis=-1), axis=-1)
         ok = err < scene["floor"][scene_of] + scene["threshold"]
         px_rates, px_reach = _capture(rows, ok, "px", offsets_px)

@@ -49,7 +49,9 @@ FLOOR_MARGIN_PX = 1.0
 HOLD = 3
 AFTER = 15
 POSE_SD = pipeline.POSE_SD
-LIKELIHOOD = pipeline.LIKELIHOOD
+MEASURE = pipeline.MEASURE  # the hand's outline, open at the wrist
+OPTIONS = pipeline.OPTIONS  # a sharp exponential likelihood on the contour fitness
+LIKELIHOOD = {"likelihood": OPTIONS.likelihood, "temperature": OPTIONS.temperature}
 FP_SWEEP = (0.3, 0.6, 1.0, 1.5, 2.0)  # untrained Fokker-Planck shape_sd (x the shape s.d.)
 MARKOV_SWEEP = (0.5, 1.0, 1.5, 2.0, 3.0)  # Markov spread (x each patch's s.d.)
 TRACKERS = ("ASM", "Fokker-Planck", "Markov", "Markov + jump pose", "hybrid Fokker-Planck",
@@ -66,12 +68,13 @@ def sizes(quick: bool) -> dict:
             "hybrid": (100, 100), "sweep": True}
 
 
-def condensation(model, dynamics, n: int, **kw) -> track.Condensation:
-    return track.Condensation(model, dynamics, n_particles=n, closed=False, **LIKELIHOOD, **kw)
+def condensation(model, dynamics, n: int, options=OPTIONS) -> track.Condensation:
+    return track.Condensation(model, dynamics, n_particles=n, measure=MEASURE, options=options)
 
 
 def hybrid(model, dynamics, n: int, budget: int) -> track.Condensation:
-    return track.hybrid_tracker(model, dynamics, n, budget=budget, closed=False, **LIKELIHOOD)
+    return track.hybrid_tracker(model, dynamics, n, budget=budget, measure=MEASURE,
+                                options=OPTIONS)
 
 
 def sequence(key, hpdm, n_frames: int, jump: float = 1.0) -> dict:
@@ -140,7 +143,7 @@ def timings(runs: dict, te) -> dict:
 def run_asm(hpdm, te) -> dict:
     s0 = jnp.asarray(te["s_true"][0])
     out = fit.asm_track(hpdm, jnp.asarray(te["frames"]), track.pose_of(s0), s0[4:],
-                        closed=False)
+                        measure=MEASURE)
     return {"shapes": np.asarray(out.shape), "fitness": np.asarray(out.fitness)}
 
 

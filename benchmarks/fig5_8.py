@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxshape import fit, image, track
+from jaxshape import fit, track
 
 THRESHOLD_PX = fig5_5.THRESHOLD_PX
 FITNESS_FAIL = 0.6
@@ -68,20 +68,19 @@ class ASMWithRecovery:
         self.hpdm = hpdm
         self.b_train = jnp.asarray(b_train, jnp.float32)
         self.key = key
-        opts = fit.ASMOptions(closed=False)
-        self.opts = opts
+        measure, opts = fig5_5.MEASURE, fit.ASMOptions()
+        self.measure, self.opts = measure, opts
         self.search = jax.jit(jax.vmap(
-            lambda s, img: _search(hpdm, img, s, opts), in_axes=(0, None)))
-        self.one = jax.jit(lambda s, img: _search(hpdm, img, s, opts))
-        self.score = jax.jit(lambda s, edges: image.fitness(
-            edges, track.shapes_of(hpdm, s), closed=False))
+            lambda s, img: _search(hpdm, measure, img, s, opts), in_axes=(0, None)))
+        self.one = jax.jit(lambda s, img: _search(hpdm, measure, img, s, opts))
+        self.score = jax.jit(lambda s, img: measure.fitness(img, track.shapes_of(hpdm, s)))
 
     def run(self, frames, s0):
         s = jnp.asarray(s0, jnp.float32)
         shapes, fitness, reinit = [], [], []
         key = self.key
         for frame in frames:
-            img = fit.prepare_image(frame)
+            img = self.measure.prepare(frame)
             s, f = self.one(s, img)
             re = False
             if float(f) < FITNESS_FAIL:
@@ -100,15 +99,15 @@ class ASMWithRecovery:
         pose = s[:4] + jnp.array([40.0, 40.0, 0.1, 0.3]) * jax.random.uniform(
             k2, (n, 4), minval=-1.0, maxval=1.0)
         cand = jnp.concatenate([pose, self.b_train[idx]], axis=1)
-        f = self.score(cand, img.edges[0])
+        f = self.score(cand, img)
         best = cand[jnp.argsort(-f)[:N_RECOVERY_STARTS]]
         s_new, f_new = self.search(best, img)
         i = int(jnp.argmax(f_new))
         return s_new[i], f_new[i]
 
 
-def _search(hpdm, img, s, opts):
-    r = fit.asm_search(hpdm, img, track.pose_of(s), s[track.POSE_DIM:], opts)
+def _search(hpdm, measure, img, s, opts):
+    r = fit.asm_search(hpdm, measure, img, track.pose_of(s), s[track.POSE_DIM:], opts)
     return track.state_vector(r.pose, r.b), r.fitness
 
 
@@ -127,8 +126,7 @@ def experiment(key, sz):
     hpdm = tr["hpdm"]
     markov = track.MarkovDynamics.fit(hpdm, tr["b_sequences"], pose_sd=fig5_5.POSE_SD)
     n_h, budget = sz["hybrid"]
-    hybrid = track.hybrid_tracker(hpdm, markov, n_particles=n_h, budget=budget, closed=False,
-                                  **fig5_5.LIKELIHOOD)
+    hybrid = fig5_5.hybrid(hpdm, markov, n_h, budget)
     cond = fig5_5.condensation(hpdm, markov, sz["condensation"])
     # the control for the hybrid's cost: its CONDENSATION alone, without the refinement
     bare = fig5_5.condensation(hpdm, markov, n_h)
@@ -178,8 +176,7 @@ def costs(hpdm, markov, frames, s_true, sz, key) -> dict:
     against its budget (whole warm runs of the moderate sequence): a cost that follows the
     budget grows in proportion to it, whatever the shares."""
     n_h, budget = sz["hybrid"]
-    hyb = track.hybrid_tracker(hpdm, markov, n_particles=n_h, budget=budget, closed=False,
-                               **fig5_5.LIKELIHOOD)
+    hyb = fig5_5.hybrid(hpdm, markov, n_h, budget)
     cond = fig5_5.condensation(hpdm, markov, sz["condensation"])
     frame = frames[len(frames) // 2]
     img = hyb._prepare(frame)
@@ -198,10 +195,9 @@ def costs(hpdm, markov, frames, s_true, sz, key) -> dict:
     for cap in CAPS:
         ref = track.ASMRefiner(budget, cap, hyb.refiner.options)
         out[f"refinement_cap{cap}_ms"] = _ms(jax.jit(
-            lambda p, f, img, ref=ref: ref(None, hpdm, p, f, img)), pop, f, img)
+            lambda p, f, img, ref=ref: ref(None, hpdm, hyb.measure, p, f, img)), pop, f, img)
     init = H.initial_population(hpdm, s_true[0], n_h)
-    trackers = {b: track.hybrid_tracker(hpdm, markov, n_particles=n_h, budget=b, closed=False,
-                                        **fig5_5.LIKELIHOOD) for b in BUDGETS}
+    trackers = {b: fig5_5.hybrid(hpdm, markov, n_h, b) for b in BUDGETS}
     for trk in trackers.values():  # compile
         jax.block_until_ready(trk.run(key, frames, init).modal_shape)
     samples = {b: [] for b in BUDGETS}

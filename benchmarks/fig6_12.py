@@ -66,10 +66,10 @@ def main() -> None:
     rows, records = [], []
     for name, truth in motions.items():
         frames = frames_of(model, topology, truth, (direct, mirrored), SHAPE, seed=args.seed)
-        for label, views, opts in (
-            ("one view", (direct,), Track3DOptions(polarity=-1)),
-            ("two views", (direct, mirrored), Track3DOptions(polarity=-1)),
-            ("one view, fixed scale", (direct,), Track3DOptions(polarity=-1, fixed_scale=True)),
+        for label, views, opts in (  # the edge search: _hand3d_tracking.MEASURE
+            ("one view", (direct,), Track3DOptions()),
+            ("two views", (direct, mirrored), Track3DOptions()),
+            ("one view, fixed scale", (direct,), Track3DOptions(fixed_scale=True)),
         ):
             result, fps, compile_s = run(model, topology, frames, truth, views, opts)
             e = errors(model, result, truth, direct)

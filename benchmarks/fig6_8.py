@@ -121,7 +121,7 @@ def main() -> None:
     template, model = hand_model(frequency)
     topology = template.topology
     view = View.create(np.eye(3), 1.3, (SHAPE[1] / 2, SHAPE[0] / 2))
-    base = Track3DOptions(n_samples=21, spacing=1.0, polarity=-1)
+    base = Track3DOptions()  # the edge search: _hand3d_tracking.MEASURE
     rows, records = [], []
     for name, truth in scenarios(model, n_frames).items():
         frames = frames_of(model, topology, truth, (view,), SHAPE, seed=args.seed)

@@ -23,6 +23,7 @@ Usage: python benchmarks/markov_ablation.py [--quick] [--keys N] [--json PATH] [
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import _claims
@@ -59,7 +60,8 @@ def _markov(pose=1.0, refine=False, **kw):
     return make
 
 
-# name -> (dynamics maker, tracker options, patches k)
+# name -> (dynamics maker, tracker settings: CondensationOptions fields or n_particles,
+# patches k)
 VARIANTS = {
     "Fokker-Planck shape_sd 0.3 (the default)": (_fp(), {}, None),
     "Markov spread 1.0 (the thesis)": (_markov(), {}, None),
@@ -125,8 +127,8 @@ def run_variant(name: str, spec, sets: list[dict], sz: dict) -> dict:
         setup = {"hpdm": s["models"][k], "b_sequences": s["runs"][k],
                  "s_sequences": s["state_runs"][k]}
         te = s["tests"][k]
-        trk = track.Condensation(setup["hpdm"], make(setup), n_particles=n, closed=False,
-                                 **{**fig5_5.LIKELIHOOD, **options})
+        trk = fig5_5.condensation(setup["hpdm"], make(setup), n,
+                                  dataclasses.replace(fig5_5.OPTIONS, **options))
         r = fig5_5.score(fig5_5.run_stochastic(trk, s["key"], te), te)
         rec += r["recovery_frames"]
         after += r["error_after_px"]

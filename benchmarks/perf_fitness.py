@@ -230,6 +230,8 @@ def measure_asm(key, n_modes: int = 16) -> dict:
     from jaxshape import fit, models
     from jaxshape.geometry import Similarity2D
 
+    measure = image.ContourMeasure(N_SAMPLES)
+
     theta = jnp.linspace(0, 2 * jnp.pi, N_LANDMARKS, endpoint=False)
     k1, k2 = jax.random.split(key)
     coef = 0.04 * jax.random.normal(k1, (400, 2 * n_modes))
@@ -240,25 +242,29 @@ def measure_asm(key, n_modes: int = 16) -> dict:
     pdm = models.PDM.fit(shapes, n_modes=n_modes)
     pose = Similarity2D.create((160.0, 120.0), 1.0, 0.0)
     img = image.render_shape(k2, pose.apply(pdm.from_params(0.5 * pdm.sd)), SIZE)
-    prepared = fit.prepare_image(img)
+    prepared = measure.prepare(img)
     start = Similarity2D.create((163.0, 118.0), 1.0, 0.03)
     b0 = jnp.zeros(n_modes)
     out = {"n_landmarks": N_LANDMARKS, "n_modes": n_modes, "n_samples": N_SAMPLES}
-    search = jax.jit(fit.asm_search, static_argnames="options")
+    jitted = jax.jit(fit.asm_search)  # the measure and options: static, leafless pytrees
+
+    def search(opts):
+        return lambda model, prepared, pose, b: jitted(model, measure, prepared, pose, b, opts)
+
     for label, n_iter in (("one_iteration", 1), ("search_20_iterations", 20)):
         opts = fit.ASMOptions(n_iter=n_iter, tol=0.0)  # tol 0: exactly n_iter iterations
         # The model and image are arguments (not baked-in constants); the pose and b too.
-        call = functools.partial(search, options=opts)
-        out[label] = _common.time_call(call, pdm, prepared, start, b0, repeats=9, inner=200)
+        out[label] = _common.time_call(search(opts), pdm, prepared, start, b0, repeats=9,
+                                       inner=200)
     # The same search without the fitness history (`ASMOptions(history=False)`, as asm_track
     # runs it): only the last instance is scored.
     out["search_20_iterations_no_history"] = _common.time_call(
-        functools.partial(search, options=fit.ASMOptions(n_iter=20, tol=0.0, history=False)),
+        search(fit.ASMOptions(n_iter=20, tol=0.0, history=False)),
         pdm, prepared, start, b0, repeats=9, inner=200)
-    checked = functools.partial(fit.asm, n_iter=20, tol=0.0)
+    checked = functools.partial(fit.asm, measure=measure, n_iter=20, tol=0.0)
     out["asm_20_iterations_checked"] = _common.time_call(checked, pdm, prepared, start, b0,
                                                          repeats=9, inner=100)
-    out["kernels_per_iteration"] = _kernels_per_iteration(pdm, prepared, start, b0)
+    out["kernels_per_iteration"] = _kernels_per_iteration(pdm, measure, prepared, start, b0)
     out["parts_per_iteration_s"] = _asm_parts(pdm, prepared, start)
     out["population_edges_s"] = _population_edges(pdm, prepared, start)
     return out
@@ -288,14 +294,14 @@ def _population_edges(pdm, prepared, start, n: int = 50) -> dict:
             for name, shared in (("window", False), ("row_pairs", True))}
 
 
-def _kernels_per_iteration(pdm, prepared, start, b0) -> int:
+def _kernels_per_iteration(pdm, measure, prepared, start, b0) -> int:
     """Fused kernels in the optimised HLO of the ASM loop body (each one is a separate
     launch on the CPU runtime, whose fixed cost dominates a single-shape search)."""
     from jaxshape import fit
 
     opts = fit.ASMOptions(n_iter=20, tol=0.0)
-    text = jax.jit(fit.asm_search, static_argnames="options").lower(
-        pdm, prepared, start, b0, options=opts).compile().as_text()
+    text = jax.jit(fit.asm_search).lower(
+        pdm, measure, prepared, start, b0, opts).compile().as_text()
     bodies = [c for c in text.split("\n\n") if "while/body" in c and "ROOT %tuple" in c]
     return max((c.count(" fusion(") + c.count(" dot(") for c in bodies), default=0)
 

@@ -82,13 +82,17 @@ def scenarios(pdm, b):
 
 def trackers(pdm, n_particles):
     dyn = track.FokkerPlanck.untrained(pdm, pose_sd=(1.5, 1.5, 0.02, 0.03))
-    robust = dict(reseed=0.05, confine=True, scale_range=(0.8, 1.25))
-    common = dict(likelihood="exponential", smooth=0.0)
+    measure = image.ContourMeasure(smooth=0.0)
+    plain = track.CondensationOptions(likelihood="exponential")
+    robust = track.CondensationOptions(likelihood="exponential", reseed=0.05, confine=True,
+                                       scale_range=(0.8, 1.25))
     return {
-        "CONDENSATION": track.Condensation(pdm, dyn, n_particles, **common),
-        "CONDENSATION + reseed": track.Condensation(pdm, dyn, n_particles, **common, **robust),
+        "CONDENSATION": track.Condensation(pdm, dyn, n_particles, measure=measure,
+                                           options=plain),
+        "CONDENSATION + reseed": track.Condensation(pdm, dyn, n_particles, measure=measure,
+                                                    options=robust),
         "hybrid + reseed": track.hybrid_tracker(pdm, dyn, max(n_particles // 4, 8), budget=16,
-                                                **common, **robust),
+                                                measure=measure, options=robust),
         "ASM": None,
     }
 

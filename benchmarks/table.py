@@ -231,7 +231,7 @@ def main(argv=None) -> int:
         return 1 if stale else 0
     if stale:
         sys.path.insert(0, ROOT)
-        from jaxshape.io import atomic_write
+        from jaxshape.io.internal import atomic_write
 
         for path in stale:
             with atomic_write(path, "w") as f:

@@ -259,13 +259,16 @@ def _init_state(model, frame, args):
 
 
 def track(args) -> int:
+    import dataclasses
+
     import jax
     import jax.numpy as jnp
     import numpy as np
 
-    from . import io, pipeline
+    from . import pipeline
     from . import track as track_
-    from .image import read_frames, write_video
+    from .image import ContourMeasure, read_frames, write_video
+    from .io.internal import atomic_write
 
     out = _output_folder(args.out, "--out")
     model = _load_model(args.model)
@@ -285,12 +288,11 @@ def track(args) -> int:
             raise CommandError(f"--{opt}: expected a positive integer, got {getattr(args, opt)}")
     if not 0.0 <= args.reseed < 1.0:
         raise CommandError(f"--reseed: expected a fraction in [0, 1), got {args.reseed}")
-    robust = {}
-    if args.reseed or args.confine:
-        if name == "asm":
-            raise CommandError("--reseed, --confine: expected a CONDENSATION tracker "
-                               "(fokker-planck, markov or hybrid), got --tracker asm")
-        robust = {"reseed": args.reseed, "confine": args.confine}
+    if (args.reseed or args.confine) and name == "asm":
+        raise CommandError("--reseed, --confine: expected a CONDENSATION tracker "
+                           "(fokker-planck, markov or hybrid), got --tracker asm")
+    options = dataclasses.replace(pipeline.OPTIONS, reseed=args.reseed,
+                                  confine=bool(args.confine))
     src = _existing(args.video, "--video", "any")
     try:
         frames = read_frames(src, grey=True, max_frames=args.max_frames, progress=True)
@@ -300,8 +302,9 @@ def track(args) -> int:
     rec = pipeline.run_tracker(name, jax.random.key(args.seed), model,
                                jnp.asarray(frames, jnp.float32) / 255.0, s0, dynamics,
                                n_particles=args.particles, budget=args.budget,
-                               closed=args.entry == "none",  # a whole outline is closed
-                               **robust)
+                               # a whole outline is closed
+                               measure=ContourMeasure(closed=args.entry == "none"),
+                               options=options)
     records = _records(rec.states, rec.fitness, rec.patch)
     payload = {"model": str(args.model), "dynamics": args.dynamics, "tracker": name,
                "reseed": args.reseed, "confine": args.confine, "video": str(args.video),
@@ -312,9 +315,9 @@ def track(args) -> int:
         shapes = np.asarray(rec.shapes)
         write_video(paths[0], frames, contours=list(shapes), landmarks=shapes,
                     closed=args.entry == "none", progress=True)
-        with io.atomic_write(paths[1], "w") as f:
+        with atomic_write(paths[1], "w") as f:
             f.write(_csv_text(records))
-        with io.atomic_write(paths[2], "w") as f:
+        with atomic_write(paths[2], "w") as f:
             json.dump(payload, f, indent=1)
     print(f"tracked {len(records)} frames with {name} in {rec.seconds:.1f} s (compile "
           f"included); mean fitness {np.nanmean(rec.fitness):.3f}")
@@ -328,7 +331,8 @@ def track(args) -> int:
 def evaluate(args) -> int:
     import jax
 
-    from . import eval, io
+    from . import eval
+    from .io.internal import atomic_write
 
     model = _load_model(args.model)
     if args.json is not None:
@@ -350,7 +354,7 @@ def evaluate(args) -> int:
           f"error {result['specificity_error']:.3f} (eq 4.10, 90th percentile, "
           f"{args.samples} samples)")
     if args.json is not None:
-        with io.atomic_write(args.json, "w") as f:
+        with atomic_write(args.json, "w") as f:
             json.dump(result, f, indent=2)
         print(f"wrote {args.json}")
     return 0

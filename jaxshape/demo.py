@@ -75,6 +75,7 @@ def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> 
 
     from . import data, eval, io, pipeline, track, viz
     from .image import write_video
+    from .io.internal import atomic_write
 
     t_start = time.perf_counter()
     sz = sizes(quick)
@@ -194,9 +195,9 @@ def run_demo(out: str = "jaxshape-demo", seed: int = 0, quick: bool = False) -> 
                                       for n, r in results.items()) + ".", "",
         f"Finished in {report['seconds']:.1f} s on {report['jax_backend']}.", "",
     ]
-    with io.atomic_write(os.path.join(out, "report.json"), "w") as f:
+    with atomic_write(os.path.join(out, "report.json"), "w") as f:
         json.dump(report, f, indent=2)
-    with io.atomic_write(os.path.join(out, "report.md"), "w") as f:
+    with atomic_write(os.path.join(out, "report.md"), "w") as f:
         f.write("\n".join(lines))
     steps.update()
     steps.close()

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import fit, models, track
+from . import fit, image, models, track
 from ._names import TRACKERS
 from ._validation import check_positive_int
 
@@ -37,7 +37,9 @@ OVERLAP = 1.5
 # The §5.4-5.5 settings the Chapter 5 benchmarks use (pose noise per frame in px, px,
 # log-scale and radians; a sharp exponential likelihood on the contour fitness).
 POSE_SD = (1.5, 1.5, 0.01, 0.02)
-LIKELIHOOD = {"likelihood": "exponential", "temperature": 0.05}
+OPTIONS = track.CondensationOptions(likelihood="exponential", temperature=0.05)
+# The hand's outline is open at the wrist.
+MEASURE = image.ContourMeasure(closed=False)
 
 
 class TrackRecord(NamedTuple):
@@ -153,11 +155,12 @@ def initial_population(model, s0, n: int) -> track.Particles:
 
 
 def make_tracker(name: str, model, dynamics=None, *, n_particles: int = 100, budget: int = 50,
-                 closed: bool = False, pose_sd=POSE_SD, **condensation):
+                 measure=MEASURE, options=OPTIONS, pose_sd=POSE_SD):
     """The CONDENSATION tracker called `name` (one of `TRACKERS` but `"asm"`). `dynamics`:
     the learned `MarkovDynamics` for `"markov"` and `"hybrid"`; for `"fokker-planck"` a
-    `FokkerPlanck` or None (the untrained one, with `pose_sd`)."""
-    opts = {**LIKELIHOOD, "closed": closed, **condensation}
+    `FokkerPlanck` or None (the untrained one, with `pose_sd`). `measure`: a
+    `jaxshape.image.ContourMeasure`; `options`: a `jaxshape.track.CondensationOptions`."""
+    opts = {"measure": measure, "options": options}
     if name == "fokker-planck":
         if not isinstance(dynamics, track.FokkerPlanck):
             dynamics = track.FokkerPlanck.untrained(model, pose_sd=pose_sd)
@@ -174,7 +177,7 @@ def make_tracker(name: str, model, dynamics=None, *, n_particles: int = 100, bud
 
 
 def run_tracker(name: str, key, model, frames, s0, dynamics=None, *, n_particles: int = 100,
-                budget: int = 50, closed: bool = False, **condensation) -> TrackRecord:
+                budget: int = 50, measure=MEASURE, options=OPTIONS) -> TrackRecord:
     """Track `frames` `(T, H, W)` (grey, float in [0, 1] or uint8) with the tracker `name`
     (one of `TRACKERS`) from state `s0`; `key` drives the stochastic trackers. The other
     arguments go to `make_tracker`. Returns a `TrackRecord`."""
@@ -188,13 +191,13 @@ def run_tracker(name: str, key, model, frames, s0, dynamics=None, *, n_particles
     t0 = time.perf_counter()
     if name == "asm":
         res = fit.asm_track(model, frames, track.pose_of(s0), s0[track.POSE_DIM:],
-                            closed=closed)
+                            measure=measure)
         states = track.state_vector(res.pose, res.b)
         patch = _memberships(model, res.b).astype(jnp.int32)
         out = (states, res.shape, res.fitness, patch)
     else:
         trk = make_tracker(name, model, dynamics, n_particles=n_particles, budget=budget,
-                           closed=closed, **condensation)
+                           measure=measure, options=options)
         res = trk.run(key, frames, initial_population(model, s0, n_particles))
         out = (res.modal_state, res.modal_shape, res.modal_fitness, res.modal_patch)
     out = jax.block_until_ready(out)

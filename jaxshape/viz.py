@@ -158,7 +158,7 @@ def plot_tracking(curves: dict, path=None, changes=(), threshold: float | None =
 
 def save_figure(fig, path) -> None:
     """Save a figure atomically (a temporary file renamed), then close it."""
-    from .io import atomic_write
+    from .io.internal import atomic_write
 
     ext = os.path.splitext(str(path))[1].lstrip(".") or "png"
     with atomic_write(path, "wb") as f:

@@ -44,7 +44,8 @@ def frames(n: int = 6, start=(24.0, 24.0), step=(1.5, 0.5)) -> jnp.ndarray:
 
 def tracker(n_particles: int = 32) -> track.Condensation:
     dyn = track.FokkerPlanck.untrained(pdm(), pose_sd=(1.5, 1.5, 0.02, 0.03))
-    return track.Condensation(pdm(), dyn, n_particles, likelihood="exponential", smooth=0.0)
+    return track.Condensation(pdm(), dyn, n_particles, measure=image.ContourMeasure(smooth=0.0),
+                              options=track.CondensationOptions(likelihood="exponential"))
 
 
 def init(trk, key=None, centre=(24.0, 24.0)):

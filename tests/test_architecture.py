@@ -62,6 +62,7 @@ def test_no_package_imports_another_packages_private_modules_or_names():
 
 def test_the_check_sees_imports():
     """The walker finds relative imports (so the two tests above are not vacuous)."""
-    found = list(_imports(ROOT / "track" / "_condensation.py"))
-    assert ("fit", ["fit"], ["ASMImage", "prepare_levels"]) in found
+    found = list(_imports(ROOT / "track" / "_hybrid.py"))
+    assert ("fit", ["fit"], ["ASMOptions", "ASMState", "asm_start", "asm_step"]) in found
+    found = list(_imports(ROOT / "fit" / "_refine.py"))
     assert any(pkg == "image" and parts == ["image", "internal"] for pkg, parts, _ in found)

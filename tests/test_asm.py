@@ -14,6 +14,7 @@ from jaxshape.fit._asm import _pose_update, _shape_update
 from jaxshape.geometry import Similarity2D, estimate_similarity
 
 TH = jnp.linspace(0, 2 * jnp.pi, 40, endpoint=False)
+M = image.ContourMeasure()
 
 
 def _blob(p):
@@ -172,7 +173,7 @@ def test_hybrid_update_moves_a_polar_landmark_along_its_arc():
 def test_asm_converges_to_the_true_shape(blobs, scene, weighting):
     _, pdm = blobs
     img, pose, X = scene
-    prepared = fit.prepare_image(img, levels=2)
+    prepared = M.prepare(img, levels=2)
     for dx, dy, deg in [(4.0, 0.0, 0.0), (-3.0, 4.0, 4.0), (5.0, 3.0, -5.0)]:
         start = _offset(pose, dx, dy, deg, 1.05)
         r = fit.asm(pdm, prepared, start, weighting=weighting, n_iter=40)
@@ -192,12 +193,12 @@ def test_asm_converges_to_the_true_shape(blobs, scene, weighting):
 def test_asm_search_vmaps_over_starts_and_equals_single_calls(blobs, scene):
     _, pdm = blobs
     img, pose, X = scene
-    prepared = fit.prepare_image(img)
+    prepared = M.prepare(img)
     starts = [_offset(pose, dx, 0.0, 0.0) for dx in (-4.0, 2.0, 5.0)]
     batch = jax.tree.map(lambda *a: jnp.stack(a), *starts)
     opts = fit.ASMOptions(n_iter=15)
-    many = eqx.filter_jit(jax.vmap(fit.asm_search, in_axes=(None, None, 0, None, None)))(
-        pdm, prepared, batch, jnp.zeros(pdm.n_params), opts)
+    many = eqx.filter_jit(jax.vmap(fit.asm_search, in_axes=(None, None, None, 0, None, None)))(
+        pdm, M, prepared, batch, jnp.zeros(pdm.n_params), opts)
     for i, s in enumerate(starts):
         one = fit.asm(pdm, prepared, s, n_iter=15)
         np.testing.assert_allclose(many.shape[i], one.shape, atol=1e-3)
@@ -207,16 +208,16 @@ def _search_step_by_step(model, prepared, pose, b, opts):
     """The search of the module docstring, written plainly: one public `asm_iteration` call
     per iteration, the stopping rule and the fitness of each instance in Python. Also returns
     how near any iteration's movement came to the stopping threshold (px)."""
-    sigma = (opts.n_samples - 1) / 2 * opts.spacing / 2
+    sigma = (M.n_samples - 1) / 2 * M.spacing / 2
     history, counts, done, margin = [], [], False, np.inf
     for level in reversed(range(prepared.levels)):
         f = 0.5**level
         pose = Similarity2D(pose.translation * f, pose.scale * f, pose.angle)
         row, moved = [], np.inf
         while len(row) < opts.n_iter and not moved <= opts.tol * f:
-            pose, b, X, moved = fit.asm_iteration(model, prepared.grey[level], pose, b, opts)
-            row.append(float(image.fitness(prepared.edges[level], X, closed=opts.closed,
-                                           n_samples=opts.n_samples, spacing=opts.spacing,
+            pose, b, X, moved = fit.asm_iteration(model, M, prepared.grey[level], pose, b, opts)
+            row.append(float(image.fitness(prepared.edges[level], X, closed=M.closed,
+                                           n_samples=M.n_samples, spacing=M.spacing,
                                            sigma=sigma)))
             moved = float(moved)
             margin = min(margin, abs(moved - opts.tol * f))
@@ -233,7 +234,7 @@ def test_compiled_search_equals_a_loop_of_asm_iterations(blobs, scene, levels, w
     # the history after the loop; none of that may change what the search computes.
     _, pdm = blobs
     img, pose, _ = scene
-    prepared = fit.prepare_image(img, levels=levels)
+    prepared = M.prepare(img, levels=levels)
     assert len(prepared.grey) == len(prepared.edges) == levels
     opts = fit.ASMOptions(n_iter=12, weighting=weighting, tol=0.1)
     start = _offset(pose, 4.0, -3.0, 4.0)
@@ -262,7 +263,7 @@ def test_search_without_history_scores_only_each_levels_last_iteration(blobs, sc
     # the test above checks that margin for the same start, levels, weighting and tolerance).
     _, pdm = blobs
     img, pose, _ = scene
-    prepared = fit.prepare_image(img, levels=2)
+    prepared = M.prepare(img, levels=2)
     start = _offset(pose, 4.0, -3.0, 4.0)
     full = fit.asm(pdm, prepared, start, n_iter=12, tol=0.1, weighting="directional")
     lean = fit.asm(pdm, prepared, start, n_iter=12, tol=0.1, weighting="directional",
@@ -335,9 +336,16 @@ def test_asm_rejects_bad_input(blobs, scene):
         (lambda: fit.asm(pdm, img, pose, weighting="strong"), "weighting"),
         (lambda: fit.asm(pdm, img, pose, shape_update="full"), "shape_update"),
         (lambda: fit.asm(pdm, img, pose, n_iter=0), "n_iter"),
-        (lambda: fit.asm(pdm, img, pose, n_samples=2), "n_samples"),
-        (lambda: fit.asm(pdm, img, pose, polarity=2), "polarity"),
-        (lambda: fit.asm(pdm, img, pose, parts=((0, 10), (10, 30))), "parts"),
+        (lambda: fit.asm(pdm, img, pose, n_samples=21), "n_samples"),  # a measure's setting
+        (lambda: fit.asm(pdm, img, pose, measure=image.ContourMeasure(n_samples=2)),
+         "n_samples"),
+        (lambda: fit.asm(pdm, img, pose, measure=image.ContourMeasure(n_samples=20)),
+         "n_samples"),
+        (lambda: fit.asm(pdm, img, pose, measure=image.ContourMeasure(polarity=2)), "polarity"),
+        (lambda: fit.asm(pdm, img, pose,
+                         measure=image.ContourMeasure(parts=((0, 10), (10, 30)))), "parts"),
+        (lambda: fit.asm(pdm, img, pose, measure="edges"), "measure"),
+        (lambda: fit.asm(pdm, img, pose, speed=2), "speed"),
         (lambda: fit.asm(pdm, img, (160.0, 120.0)), "pose"),
         (lambda: fit.asm(pdm, img, pose, jnp.zeros(pdm.n_params + 1)), "b"),
         (lambda: fit.asm(pdm, img[None], pose), "image"),

@@ -14,6 +14,7 @@ from jaxtyping import Array, Float
 
 from jaxshape import image, models, track
 from jaxshape.geometry import Similarity2D
+from jaxshape.image import ContourMeasure
 from jaxshape.track import _condensation, _resample
 
 RESAMPLERS = ("multinomial", "systematic", "stratified")
@@ -223,14 +224,18 @@ class Toward(eqx.Module):
     target: Float[Array, " d"]
     alpha: Float[Array, ""]
 
-    def __call__(self, key, model, particles, fitness, image):
+    def __call__(self, key, model, measure, particles, fitness, image):
         assert fitness.shape == particles.s.shape[:1] and isinstance(image.grey, tuple)
+        assert measure == MEASURE  # the tracker's own measurement, passed to its refiner
         s = particles.s + self.alpha * (self.target - particles.s)
         return track.Particles(s, particles.s_prev, particles.patch)
 
 
 TH = jnp.linspace(0, 2 * jnp.pi, 32, endpoint=False)
 T, SIZE, P = 8, (120, 160), 300
+# smooth=0: the frames are rendered blurred already (and it compiles faster)
+MEASURE = ContourMeasure(smooth=0.0)
+EXPONENTIAL = track.CondensationOptions(likelihood="exponential")
 
 
 def _ellipse(a, b):
@@ -272,11 +277,10 @@ def scene():
             "still_state": still_state}
 
 
-def _tracker(pdm, refiner=None, **kw):
+def _tracker(pdm, refiner=None):
     sd = jnp.concatenate([jnp.array([3.0, 3.0, 0.03, 0.045]), 0.15 * pdm.sd])
-    # smooth=0: the frames are rendered blurred already (and it compiles faster)
-    return track.Condensation(pdm, RandomWalk(sd), P, likelihood="exponential", refiner=refiner,
-                              smooth=0.0, **kw)
+    return track.Condensation(pdm, RandomWalk(sd), P, measure=MEASURE, options=EXPONENTIAL,
+                              refiner=refiner)
 
 
 def _init(tracker, key, centre=(60.0, 60.0)):
@@ -333,11 +337,12 @@ def test_mean_is_eq_2_14_of_the_kept_population(scene, runs):
     best = lw.argmax(axis=1)
     np.testing.assert_array_equal(kept.modal_state, s[np.arange(T), best].astype(np.float32))
     np.testing.assert_allclose(kept.modal_fitness, np.asarray(kept.fitness)[np.arange(T), best])
-    np.testing.assert_allclose(kept.log_weights, np.asarray(kept.fitness) / tracker.temperature,
+    temperature = tracker.options.temperature
+    np.testing.assert_allclose(kept.log_weights, np.asarray(kept.fitness) / temperature,
                                rtol=1e-6)
     ess = 1 / np.sum((w / w.sum(axis=1, keepdims=True)) ** 2, axis=1)
     np.testing.assert_allclose(kept.ess, ess, rtol=1e-4)
-    mean_fit = image.fitness(image.edge_image(scene["moving"][-1], sigma=tracker.smooth),
+    mean_fit = image.fitness(image.edge_image(scene["moving"][-1], sigma=tracker.measure.smooth),
                              kept.mean_shape[-1])
     np.testing.assert_allclose(kept.mean_fitness[-1], mean_fit, atol=1e-5)
     np.testing.assert_array_equal(kept.patches, -1)
@@ -441,7 +446,7 @@ def test_refiner_hook(scene):
     moved = onto.run(key, frames, init, keep_populations=True)
     np.testing.assert_allclose(moved.states, np.broadcast_to(target, moved.states.shape),
                                atol=1e-4)
-    truth_fit = image.fitness(image.edge_image(frames[0], sigma=base.smooth),
+    truth_fit = image.fitness(image.edge_image(frames[0], sigma=base.measure.smooth),
                               track.shapes_of(pdm, target))
     np.testing.assert_allclose(moved.fitness[0], truth_fit, atol=1e-5)
     assert np.all(np.asarray(moved.modal_fitness) > np.asarray(ref.modal_fitness))
@@ -491,8 +496,8 @@ def test_likelihoods():
     thesis = track.Condensation(pdm, RandomWalk(jnp.ones(6)), 3)
     np.testing.assert_allclose(thesis._log_weights(f),
                                [np.log(_condensation.FITNESS_FLOOR), np.log(0.25), 0.0])
-    expo = track.Condensation(pdm, RandomWalk(jnp.ones(6)), 3, likelihood="exponential",
-                              temperature=0.1)
+    expo = track.Condensation(pdm, RandomWalk(jnp.ones(6)), 3, options=track.CondensationOptions(
+        likelihood="exponential", temperature=0.1))
     np.testing.assert_allclose(expo._log_weights(f), [0.0, 2.5, 10.0])
 
 
@@ -504,11 +509,17 @@ def test_tracker_bad_input(scene, runs):
     with pytest.raises(ValueError, match="n_particles:"):
         track.Condensation(pdm, rw, -5)
     with pytest.raises(ValueError, match="resampling:"):
-        track.Condensation(pdm, rw, 10, resampling="residual")
+        track.CondensationOptions(resampling="residual")
     with pytest.raises(ValueError, match="likelihood:"):
-        track.Condensation(pdm, rw, 10, likelihood="gaussian")
+        track.CondensationOptions(likelihood="gaussian")
     with pytest.raises(ValueError, match="temperature:"):
-        track.Condensation(pdm, rw, 10, temperature=0.0)
+        track.CondensationOptions(temperature=0.0)
+    with pytest.raises(ValueError, match="options:"):
+        track.Condensation(pdm, rw, 10, options={"likelihood": "fitness"})
+    with pytest.raises(ValueError, match="measure:"):
+        track.Condensation(pdm, rw, 10, measure="edges")
+    with pytest.raises(TypeError):  # the measurement settings belong to the measure
+        track.Condensation(pdm, rw, 10, n_samples=21)
     with pytest.raises(ValueError, match="dynamics:"):
         track.Condensation(pdm, RandomWalk(jnp.ones(5)), 10)
     with pytest.raises(ValueError, match="dynamics:"):
@@ -516,7 +527,7 @@ def test_tracker_bad_input(scene, runs):
     with pytest.raises(ValueError, match="model:"):
         track.Condensation(np.zeros((3, 2)), rw, 10)
     with pytest.raises(ValueError, match="n_samples:"):
-        track.Condensation(pdm, rw, 10, n_samples=20)
+        track.Condensation(pdm, rw, 10, measure=ContourMeasure(n_samples=20))
     key = jax.random.key(0)
     frames = scene["moving"]
     with pytest.raises(ValueError, match="frames:"):

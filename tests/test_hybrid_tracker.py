@@ -104,20 +104,21 @@ def scene(pdm):
 
 def test_refiner_spends_the_budget_where_the_fitness_is(pdm, scene):
     img, s_true, X = scene
-    prepared = fit.prepare_image(img)
+    measure = image.ContourMeasure(n_samples=15)
+    prepared = measure.prepare(img)
     offsets = jnp.array([[3.0, -2.0, 0.0, 0.04], [-4.0, 3.0, 0.0, -0.05],
                          [2.0, 2.0, 0.03, 0.0], [25.0, 20.0, 0.0, 0.0]], jnp.float32)
     s = jnp.concatenate([s_true[None, :4] + offsets,
                          jnp.zeros((4, pdm.n_params), jnp.float32)], axis=1)
     pop = track.particles(s)
-    opts = fit.ASMOptions(n_samples=15)
+    opts = fit.ASMOptions()
     refiner = track.ASMRefiner(budget=6, max_per_particle=3, options=opts)
     shapes = track.shapes_of(pdm, s)
     f0 = image.fitness(prepared.edges[0], shapes, n_samples=15)
     # the far particle scores least and is given no iteration
     counts = np.asarray(allocate(f0, 6, 3))
     assert counts[3] == 0 and counts.sum() == 6
-    out = refiner(jax.random.key(0), pdm, pop, f0, prepared)
+    out = refiner(jax.random.key(0), pdm, measure, pop, f0, prepared)
     np.testing.assert_array_equal(np.asarray(out.s[3]), np.asarray(s[3]))
     np.testing.assert_array_equal(np.asarray(out.s_prev), np.asarray(pop.s_prev))
     f1 = image.fitness(prepared.edges[0], track.shapes_of(pdm, out.s), n_samples=15)
@@ -127,7 +128,7 @@ def test_refiner_spends_the_budget_where_the_fitness_is(pdm, scene):
     i = int(np.argmax(counts))
     pose, b = track.pose_of(s[i]), s[i, 4:]
     for _ in range(int(counts[i])):
-        pose, b, _, _ = fit.asm_iteration(pdm, prepared.grey[0], pose, b, opts)
+        pose, b, _, _ = fit.asm_iteration(pdm, measure, prepared.grey[0], pose, b, opts)
     np.testing.assert_allclose(np.asarray(out.s[i]), np.asarray(track.state_vector(pose, b)),
                                atol=1e-3)
 
@@ -141,8 +142,8 @@ def test_hybrid_tracker_follows_a_moving_shape(pdm):
                         for k, p in zip(keys, poses)])
     dyn = track.FokkerPlanck.untrained(pdm, pose_sd=(2.0, 2.0, 0.01, 0.02), shape_sd=0.1)
     s0 = track.state_vector(poses[0], jnp.zeros(pdm.n_params, jnp.float32))
-    trk = track.hybrid_tracker(pdm, dyn, 16, budget=16, max_per_particle=4,
-                               likelihood="exponential", temperature=0.05)
+    options = track.CondensationOptions(likelihood="exponential", temperature=0.05)
+    trk = track.hybrid_tracker(pdm, dyn, 16, budget=16, max_per_particle=4, options=options)
     init = track.particles(jnp.broadcast_to(s0, (16, s0.shape[0])))
     res = trk.run(jax.random.key(7), frames, init)
     # contour distance: the blob is nearly round, so landmarks may slide along it
@@ -150,7 +151,7 @@ def test_hybrid_tracker_follows_a_moving_shape(pdm):
             for t, p in enumerate(poses)]
     assert max(errs) < 2.0, errs
     # the same population without the ASM refinement loses the shape (the point of §5.5)
-    plain = track.Condensation(pdm, dyn, 16, likelihood="exponential", temperature=0.05)
+    plain = track.Condensation(pdm, dyn, 16, options=options)
     lost = plain.run(jax.random.key(7), frames, init)
     last = eval.contour_distance(lost.modal_shape[-1], poses[-1].apply(pdm.from_params(b)),
                                  closed=True)
@@ -184,8 +185,8 @@ def test_the_refiner_and_markov_dynamics_work_with_a_constraint_surface(pdm):
         jnp.zeros(cs.n_params))), SIZE, blur=1.0)
     s = jnp.broadcast_to(track.state_vector(pose, 0.5 * cs.param_sd), (6, 4 + cs.n_params))
     parts = track.particles(s, jnp.zeros(6, jnp.int32))
-    opts = fit.ASMOptions(closed=True)
-    out = track.ASMRefiner(6, 2, opts)(None, cs, parts, jnp.ones(6), fit.prepare_image(frame))
+    measure = image.ContourMeasure(closed=True)
+    out = track.ASMRefiner(6, 2)(None, cs, measure, parts, jnp.ones(6), measure.prepare(frame))
     expect = np.asarray(jax.vmap(cs.patches.nearest)(out.s[:, 4:]))
     np.testing.assert_array_equal(np.asarray(out.patch), expect)
     assert dyn.transition.shape == (cs.k, cs.k)  # its patches are the surface's

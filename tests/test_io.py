@@ -16,6 +16,7 @@ import pytest
 import jaxshape
 import jaxshape.io as jio
 from jaxshape.io import _model_file
+from jaxshape.io.internal import atomic_write
 
 
 def _leftovers(folder):
@@ -29,11 +30,11 @@ def _leftovers(folder):
 def test_atomic_write_replaces_on_success(tmp_path):
     target = tmp_path / "f.bin"
     target.write_bytes(b"old")
-    with jio.atomic_write(target) as f:
+    with atomic_write(target) as f:
         f.write(b"new")
         assert target.read_bytes() == b"old"  # nothing visible until the block succeeds
     assert target.read_bytes() == b"new"
-    with jio.atomic_write(tmp_path / "g.txt", "w") as f:
+    with atomic_write(tmp_path / "g.txt", "w") as f:
         f.write("text\n")
     assert (tmp_path / "g.txt").read_bytes() == b"text\n"
     assert _leftovers(tmp_path) == []
@@ -43,12 +44,12 @@ def test_atomic_write_keeps_old_file_on_error(tmp_path):
     target = tmp_path / "f.bin"
     target.write_bytes(b"old")
     with pytest.raises(RuntimeError, match="boom"):
-        with jio.atomic_write(target) as f:
+        with atomic_write(target) as f:
             f.write(b"half")
             raise RuntimeError("boom")
     assert target.read_bytes() == b"old"
     with pytest.raises(RuntimeError):
-        with jio.atomic_write(tmp_path / "new.bin") as f:
+        with atomic_write(tmp_path / "new.bin") as f:
             raise RuntimeError
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.bin"]
 
@@ -56,18 +57,18 @@ def test_atomic_write_keeps_old_file_on_error(tmp_path):
 def test_atomic_write_permissions_and_errors(tmp_path):
     umask = os.umask(0o022)
     os.umask(umask)
-    with jio.atomic_write(tmp_path / "a") as f:
+    with atomic_write(tmp_path / "a") as f:
         f.write(b"x")
     assert (tmp_path / "a").stat().st_mode & 0o777 == 0o666 & ~umask
     os.chmod(tmp_path / "a", 0o640)
-    with jio.atomic_write(tmp_path / "a") as f:
+    with atomic_write(tmp_path / "a") as f:
         f.write(b"y")
     assert (tmp_path / "a").stat().st_mode & 0o777 == 0o640  # a replaced file keeps its mode
     with pytest.raises(FileNotFoundError, match="does not exist"):
-        with jio.atomic_write(tmp_path / "no" / "such" / "f"):
+        with atomic_write(tmp_path / "no" / "such" / "f"):
             pass
     with pytest.raises(ValueError, match="mode"):
-        with jio.atomic_write(tmp_path / "b", "ab"):
+        with atomic_write(tmp_path / "b", "ab"):
             pass
 
 

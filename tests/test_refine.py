@@ -100,7 +100,7 @@ def test_fitness_energy_gradient_matches_finite_differences(scene):
     model = scene["pdm"]["model"]
     img = im.render_shape(jax.random.key(1), scene["pdm"]["truth"], (120, 160), blur=3.0)
     edges = as_packed(im.edge_image(img), margin_for(21, 1.0))
-    opts = _refine._Options("fitness", "bfgs", 50, 21, 1.0, True, 5, 1e-4, 1e-4)
+    measure = im.ContourMeasure()
     p = scene["start"]
     y = jnp.concatenate([p.translation, jnp.log(p.scale)[None], p.angle[None],
                          jnp.asarray([0.5, -0.5], jnp.float32)])
@@ -111,8 +111,8 @@ def test_fitness_energy_gradient_matches_finite_differences(scene):
         scale = _refine._scales(model, y, 1.0)  # differentiate in the solver's pixel units
 
         def energy(u):
-            return _refine._fitness_energy(y + u / scale, model, edges, jnp.float32(5.0),
-                                           jnp.float32(0.05), jnp.float32(1.0), opts)
+            return _refine._fitness_energy(y + u / scale, model, measure, edges,
+                                           jnp.float32(5.0), jnp.float32(0.05), jnp.float32(1.0))
 
         steps = h * jnp.eye(6, dtype=jnp.float32)
         values = jax.vmap(energy)(jnp.concatenate([steps, -steps]))
@@ -153,6 +153,8 @@ def test_bad_arguments_raise_naming_them(scene):
         ("n_outer", dict(n_outer=-1)),
         ("prior", dict(prior=-1.0)),
         ("edges", dict(edges=img[:10])),
+        ("measure", dict(measure={"n_samples": 21})),
+        ("parts", dict(measure=im.ContourMeasure(parts=((0, 2), (2, 4))))),
     ]
     for name, kw in cases:
         args = dict(image=img, pose=start) | kw

@@ -139,7 +139,7 @@ def test_non_finite_pixels_are_rejected_at_every_image_entry(bad):
     for name, call in [
         ("image", lambda: image.edge_image(frame)),
         ("edges", lambda: image.fitness(frame, LAMP[0])),
-        ("image", lambda: fit.prepare_image(frame)),
+        ("image", lambda: image.ContourMeasure().prepare(frame)),
         ("image", lambda: fit.asm(pdm, frame, pose)),
         ("frames", lambda: fit.asm_track(pdm, frame[None], pose)),
         ("frames", lambda: trk.run(jax.random.key(0), frame[None])),
@@ -186,7 +186,8 @@ def exit_and_return():
 def _run(frames, n=128, **kw):
     pdm = scene.pdm()
     dyn = track.FokkerPlanck.untrained(pdm, pose_sd=(1.5, 1.5, 0.02, 0.03))
-    trk = track.Condensation(pdm, dyn, n, likelihood="exponential", smooth=0.0, **kw)
+    trk = track.Condensation(pdm, dyn, n, measure=image.ContourMeasure(smooth=0.0),
+                             options=track.CondensationOptions(likelihood="exponential", **kw))
     init = trk.init(jax.random.key(1), (60.0, 48.0), 3.0, scale=(0.9, 1.1), angle=(0.0, 0.2))
     return trk.run(jax.random.key(0), frames, init, keep_populations=True)
 

@@ -65,9 +65,13 @@ def test_asm_search_compiles_once_per_model_size(lamps):
     # pytrees: their numbers are arguments, not constants).
     fit.asm(pdm_a, _frame(1), _pose(2.0), jnp.full(3, 0.5), n_iter=5)
     fit.asm(pdm_b, _frame(2), _pose(-1.0), n_iter=5)
+    # an equal measure built anew is the same static argument
+    fit.asm(pdm_b, _frame(2), _pose(-1.0), n_iter=5, measure=image.ContourMeasure())
     assert compiled(_asm._asm_search_jit) == first
+    fit.asm(pdm_a, _frame(1), _pose(), n_iter=5, measure=image.ContourMeasure(n_samples=15))
+    assert compiled(_asm._asm_search_jit) == first + 1  # another measure: one more
     fit.asm(pdm_a, _frame(1), _pose(), n_iter=6)  # another iteration count is static: one more
-    assert compiled(_asm._asm_search_jit) == first + 1
+    assert compiled(_asm._asm_search_jit) == first + 2
 
 
 def test_asm_track_compiles_once_per_sequence_size(lamps):

@@ -11,7 +11,7 @@ import pytest
 
 import jaxshape.mesh as jm
 from jaxshape.geometry import estimate_similarity, rotation_matrix_3d
-from jaxshape.image import pack_image
+from jaxshape.image import ContourMeasure, pack_image
 from jaxshape.mesh import _track3d
 from jaxshape.models import PDM
 
@@ -169,22 +169,25 @@ def test_boundary_vertices_of_a_sphere_are_its_rim():
 def test_silhouette_area_and_mirror_image():
     topo, pts = jm.simplex_sphere(frequency=3, radius=20.0)
     direct, mirrored = jm.mirror_stereo_rig((100, 240), scale=1.0)
-    one = jm.render_mesh_silhouette(pts, topo, direct, (100, 240), blur=0.0)
+    one = jm.render_mesh_silhouette(jax.random.key(0), pts, topo, direct, (100, 240), blur=0.0)
     area = ((one - 0.1) / 0.8).sum()
     # The faceted sphere lies just inside the true one: its outline is a little smaller.
     assert 0.95 * np.pi * 400 < area < np.pi * 400
-    both = jm.render_views_silhouette(pts, topo, (direct, mirrored), (100, 240), blur=0.0)
+    both = jm.render_views_silhouette(jax.random.key(0), pts, topo, (direct, mirrored), (100, 240),
+                                      blur=0.0)
     assert ((both - 0.1) / 0.8).sum() == pytest.approx(2 * area, rel=0.01)
     assert both[50, 60] == pytest.approx(0.9) and both[50, 180] == pytest.approx(0.9)
     assert both[50, 120] == pytest.approx(0.1)
-    cluttered = jm.render_mesh_silhouette(pts, topo, direct, (100, 240), clutter=5, seed=1)
-    again = jm.render_mesh_silhouette(pts, topo, direct, (100, 240), clutter=5, seed=1)
+    cluttered = jm.render_mesh_silhouette(jax.random.key(1), pts, topo, direct, (100, 240),
+                                          clutter=5)
+    again = jm.render_mesh_silhouette(jax.random.key(1), pts, topo, direct, (100, 240),
+                                      clutter=5)
     np.testing.assert_array_equal(cluttered, again)
     assert not np.array_equal(cluttered, one)
-    with pytest.raises(ValueError, match="seed"):
-        jm.render_mesh_silhouette(pts, topo, direct, (100, 240), seed=-1)
+    with pytest.raises(ValueError, match="key"):
+        jm.render_mesh_silhouette(1, pts, topo, direct, (100, 240))
     with pytest.raises(ValueError, match="points_world"):
-        jm.render_mesh_silhouette(pts[:5], topo, direct)
+        jm.render_mesh_silhouette(jax.random.key(0), pts[:5], topo, direct)
 
 
 # ---------------------------------------------------------------- tracking (6.3-6.5)
@@ -211,7 +214,8 @@ def _assert_in_plane_pose(result, frame=-1):
 
 
 def _frames(model, topo, truth, n=25):
-    image = jm.render_mesh_silhouette(jm.posed_points(model, truth), topo, None, SIZE)
+    image = jm.render_mesh_silhouette(jax.random.key(0), jm.posed_points(model, truth), topo, None,
+                                      SIZE)
     return np.repeat(image[None], n, axis=0)
 
 
@@ -273,7 +277,7 @@ def test_two_views_resolve_depth_one_view_cannot(mesh_model):
     shape = (160, 400)
     direct, mirrored = jm.mirror_stereo_rig(shape)
     truth = jm.Track3DState.create((0.0, 0.0, 6.0), 1.0, None, n_params=model.n_params)
-    image = jm.render_views_silhouette(jm.posed_points(model, truth), topo,
+    image = jm.render_views_silhouette(jax.random.key(0), jm.posed_points(model, truth), topo,
                                        (direct, mirrored), shape)
     start = jm.Track3DState.create((2.0, -1.0, 0.0), 1.0, None, n_params=model.n_params)
     # A 15° boundary band: with the thesis's 30°, the side view of this thin object pulls
@@ -312,7 +316,9 @@ def test_bad_inputs_raise_value_errors_naming_the_argument(mesh_model):
     with pytest.raises(ValueError, match="options"):
         jm.track3d(model, topo, frames, start, options={"n_iter": 2})
     with pytest.raises(ValueError, match="n_samples"):
-        jm.Track3DOptions(n_samples=2)
+        ContourMeasure(n_samples=2)
+    with pytest.raises(ValueError, match="measure"):
+        jm.track3d(model, topo, frames, start, measure="edges")
     with pytest.raises(ValueError, match="max_angle_deg"):
         jm.Track3DOptions(max_angle_deg=120.0)
     with pytest.raises(ValueError, match="image"):
@@ -353,8 +359,13 @@ def test_tracks_a_moving_sequence_within_a_pixel(mesh_model):
     truth = jm.Track3DResult(jnp.stack([97.0 + 0.25 * t, 80.0 + 0 * t, 0 * t], axis=1),
                              jnp.ones(25), rot, jnp.zeros((25, model.n_params)),
                              jnp.zeros(25, jnp.int32))
-    frames = jm.render_sequence(jm.posed_trajectory(model, truth), topo, None, SIZE, noise=0.01)
+    frames = jm.render_sequence(jax.random.key(0), jm.posed_trajectory(model, truth), topo, None,
+                                SIZE, noise=0.01)
     assert frames.shape == (25,) + SIZE
+    third = jm.render_mesh_silhouette(jax.random.fold_in(jax.random.key(0), 3),
+                                      jm.posed_trajectory(model, truth)[3], topo, None, SIZE,
+                                      noise=0.01)
+    np.testing.assert_array_equal(frames[3], third)  # frame t: the key folded with t
     start = jm.Track3DState.create(truth.translation[0], 1.0, truth.rotation[0],
                                    truth.b[0])
     result = jm.track3d(model, topo, frames, start)
@@ -371,5 +382,6 @@ def test_tracks_a_moving_sequence_within_a_pixel(mesh_model):
     with pytest.raises(ValueError, match="truth.translation"):
         jm.pose_errors(result, types.SimpleNamespace(
             translation=truth.translation[:3], scale=truth.scale, rotation=truth.rotation))
-    with pytest.raises(ValueError, match="render"):
-        jm.render_sequence(np.zeros((1, topo.n_vertices, 3)), topo, None, SIZE, colour=1)
+    with pytest.raises(ValueError, match="colour"):
+        jm.render_sequence(jax.random.key(0), np.zeros((1, topo.n_vertices, 3)), topo, None,
+                           SIZE, colour=1)

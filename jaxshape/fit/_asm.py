@@ -51,6 +51,7 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
@@ -62,22 +63,8 @@ from .._validation import (
     check_positive_float,
     check_positive_int,
 )
-from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
-from ..image import PackedImage
-from ..image.internal import (
-    check_image,
-    check_polarity,
-    compiled_fitness,
-    edge_strength_image,
-    edges_from_profiles,
-    gaussian_taps,
-    half_length,
-    margin_for,
-    pack,
-    profiles_along,
-    pyramid_levels,
-    smooth_axis,
-)
+from ..geometry import Similarity2D, check_similarity2d
+from ..image import ContourMeasure, PackedImage, PreparedImage
 from ..models import AbstractShapeModel
 from ..models.internal import check_params
 
@@ -85,123 +72,40 @@ WEIGHTINGS = ("none", "weighted", "directional")
 SHAPE_UPDATES = ("exact", "diagonal")
 
 
-@dataclasses.dataclass(frozen=True)
-class ASMOptions:
-    """The static settings of an ASM search (hashable: one compilation per distinct set).
+class ASMOptions(eqx.Module):
+    """The search settings of an ASM (static: one compilation per distinct set). How the
+    image is measured (profiles, edges, fitness) is the `jaxshape.image.ContourMeasure`
+    passed beside them.
 
-    - `n_iter`: the most iterations per pyramid level (>= 1).
-    - `n_samples`, `spacing`: `K` profile samples per landmark, `spacing` px apart (at the
-      level searched), so the search reaches `±(K-1)/2 * spacing` px.
-    - `weighting`: `"none"` (eqs 2.7-2.12), `"weighted"` (`W_i`, §6.3.2) or `"directional"`
-      (eqs 6.15-6.18); see the module docstring.
-    - `shape_update`: `"exact"` or `"diagonal"` (eq 6.14), for the weighted updates.
-    - `polarity`: 0, +1 or -1, the sign of the intensity change to look for along the normal
-      (`jaxshape.image.strongest_edges`).
-    - `closed`, `parts`: the contour's structure, for the normals (and the fitness).
-    - `tol`: stop a level when the landmarks' mean movement in an iteration falls below this
-      (full-resolution px).
-    - `min_strength`: the intensity change an edge must exceed to count.
-    - `history`: score the fitness of every iteration's instance (`ASMResult.history`).
-      `False` scores only each level's last one, which saves a fifth to a third of a
-      single-shape search (`benchmarks/perf_fitness.py`) for callers that keep only the
-      result, as `asm_track` does.
+    - `n_iter` (20): the most iterations per pyramid level (>= 1).
+    - `weighting` (`"none"`): `"none"` (eqs 2.7-2.12), `"weighted"` (`W_i`, §6.3.2) or
+      `"directional"` (eqs 6.15-6.18); see the module docstring.
+    - `shape_update` (`"exact"`): `"exact"` or `"diagonal"` (eq 6.14), for the weighted updates.
+    - `tol` (0.01): stop a level when the landmarks' mean movement in an iteration falls below
+      this (full-resolution px).
+    - `history` (True): score the fitness of every iteration's instance
+      (`ASMResult.history`). `False` scores only each level's last one, which saves a fifth
+      to a third of a single-shape search (`benchmarks/perf_fitness.py`) for callers that
+      keep only the result, as `asm_track` does.
     """
 
-    n_iter: int = 20
-    n_samples: int = 21
-    spacing: float = 1.0
-    weighting: str = "none"
-    shape_update: str = "exact"
-    polarity: int = 0
-    closed: bool = True
-    parts: tuple[tuple[int, int], ...] | None = None
-    tol: float = 0.01
-    min_strength: float = 0.0
-    history: bool = True
+    n_iter: int = eqx.field(static=True, default=20)
+    weighting: str = eqx.field(static=True, default="none")
+    shape_update: str = eqx.field(static=True, default="exact")
+    tol: float = eqx.field(static=True, default=0.01)
+    history: bool = eqx.field(static=True, default=True)
 
-    def __post_init__(self):
+    def __check_init__(self):
         check_positive_int(self.n_iter, "n_iter")
-        n = check_positive_int(self.n_samples, "n_samples", minimum=3)
-        check_positive_float(self.spacing, "spacing")
         if self.weighting not in WEIGHTINGS:
             raise ValueError(f"weighting: expected one of {WEIGHTINGS}, got {self.weighting!r}")
         if self.shape_update not in SHAPE_UPDATES:
             raise ValueError(
                 f"shape_update: expected one of {SHAPE_UPDATES}, got {self.shape_update!r}"
             )
-        check_polarity(self.polarity)
         check_positive_float(self.tol, "tol", allow_zero=True)
-        check_positive_float(self.min_strength, "min_strength", allow_zero=True)
-        object.__setattr__(self, "n_samples", n)
-        object.__setattr__(self, "closed", bool(self.closed))
-        object.__setattr__(self, "history", bool(self.history))
-        if self.parts is not None:
-            object.__setattr__(self, "parts", tuple((int(a), int(b)) for a, b in self.parts))
-
-
-class ASMImage(eqx.Module):
-    """An image prepared for ASM search: at every pyramid level (finest first), the smoothed
-    grey levels (for the profiles) and the edge-strength image (for the fitness), packed
-    for bilinear sampling (`jaxshape.image.PackedImage`)."""
-
-    grey: tuple[PackedImage, ...]
-    edges: tuple[PackedImage, ...]
-
-    @property
-    def levels(self) -> int:
-        return len(self.grey)
-
-
-def _smooth(image, sigma: float):
-    if sigma <= 0:
-        return image
-    taps = gaussian_taps(sigma)
-    return smooth_axis(smooth_axis(image, taps, 0), taps, 1)
-
-
-def prepare_levels(image, levels: int, sigma: float, full_strength, margin: int, *,
-                   grey: bool = True) -> ASMImage:
-    """`prepare_image` without the checks: pure JAX (`levels`, `sigma`, `margin`, `grey`
-    static), for use inside compiled code such as a tracker's `lax.scan` over frames.
-    `grey=False` leaves the grey levels out (`ASMImage.grey == ()`) for callers that only
-    score the fitness, which reads the edge strengths alone."""
-    greys, edges = [], []
-    for level in pyramid_levels(image, levels):
-        smooth = _smooth(level, sigma)
-        if grey:
-            greys.append(pack(smooth, margin))
-        edges.append(pack(edge_strength_image(smooth, full_strength, sigma=0.0), margin))
-    return ASMImage(tuple(greys), tuple(edges))
-
-
-def prepare_image(
-    image: ArrayIn,
-    *,
-    levels: int = 1,
-    sigma: float = 1.0,
-    full_strength: float = 0.25,
-    margin: int = 24,
-) -> ASMImage:
-    """An image ready for `asm` / `asm_search`: a `levels`-level Gaussian pyramid
-    (`jaxshape.image.pyramid`), each level smoothed by a Gaussian of `sigma` px, its edge
-    strengths `min(|∇I| / full_strength, 1)` (`jaxshape.image.edge_image`), both packed with
-    `margin` px of replicated border (profiles reaching no further than `margin/2 - 1` px
-    beyond the image need no per-sample clamping in the fitness). Prepare once, search many
-    times (e.g. from many starting poses)."""
-    image = check_image(image)
-    if isinstance(image, PackedImage):
-        raise ValueError("image: expected a plain (H, W) grey image, not a PackedImage")
-    levels = check_positive_int(levels, "levels")
-    sigma = check_positive_float(sigma, "sigma", allow_zero=True)
-    full_strength = check_positive_float(full_strength, "full_strength")
-    margin = check_positive_int(margin, "margin")
-    return _prepare_jit(jnp.asarray(image, jnp.float32), levels, sigma, jnp.float32(full_strength),
-                        margin)
-
-
-@functools.partial(jax.jit, static_argnums=(1, 2, 4))
-def _prepare_jit(image, levels, sigma, full_strength, margin):
-    return prepare_levels(image, levels, sigma, full_strength, margin)
+        if not isinstance(self.history, bool):
+            raise ValueError(f"history: expected True or False, got {self.history!r}")
 
 
 class ASMResult(eqx.Module):
@@ -330,7 +234,7 @@ class ASMState(eqx.Module):
 
     **Fields:** `pose`; `b` `(t,)`; `x` `(N, 2)` the instance in the model frame; `X`
     `(N, 2)` in the image; `normals` `(N, 2)` at `X`; `profile` `(K, N)` the grey-level
-    profiles along them (`image.profiles_along`)."""
+    profiles along them (`ContourMeasure.profiles`)."""
 
     pose: Similarity2D
     b: Float[Array, " t"]
@@ -340,35 +244,36 @@ class ASMState(eqx.Module):
     profile: Float[Array, "K N"]
 
 
-def _observed(model, grey, pose, b, x, X, options: ASMOptions) -> ASMState:
-    normals = contour_normals(X, options.closed, options.parts)
-    profile = profiles_along(grey, X, normals, options.n_samples, options.spacing)
-    return ASMState(pose, b, x, X, normals, profile)
+def _observed(measure: ContourMeasure, grey, pose, b, x, X) -> ASMState:
+    normals = measure.normals(X)
+    return ASMState(pose, b, x, X, normals, measure.profiles(grey, X, normals))
 
 
-def asm_start(model: AbstractShapeModel, grey: PackedImage, pose: Similarity2D,
-              b: Float[Array, " t"], options: ASMOptions = ASMOptions()) -> ASMState:
+def asm_start(model: AbstractShapeModel, measure: ContourMeasure, grey: PackedImage,
+              pose: Similarity2D, b: Float[Array, " t"]) -> ASMState:
     """The search state at `(pose, b)` on one pyramid level's smoothed grey image
-    (`ASMImage.grey[level]`): the instance, its normals and its profiles. Pure, no checks."""
+    (`PreparedImage.grey[level]`): the instance, its normals and its profiles. Pure, no
+    checks."""
     x = model.from_params(b)
-    return _observed(model, grey, pose, b, x, pose.apply(x), options)
+    return _observed(measure, grey, pose, b, x, pose.apply(x))
 
 
-def asm_step(model: AbstractShapeModel, grey: PackedImage, state: ASMState,
-             options: ASMOptions = ASMOptions()) -> tuple[ASMState, Float[Array, ""]]:
+def asm_step(model: AbstractShapeModel, measure: ContourMeasure, grey: PackedImage,
+             state: ASMState, options: ASMOptions = ASMOptions()
+             ) -> tuple[ASMState, Float[Array, ""]]:
     """One ASM iteration (steps 1-5 of the module docstring) from a search state: the
-    strongest edge along each carried profile, the pose and shape update, then the new
-    instance's profiles. Returns the new state and the landmarks' mean movement in px.
-    Pure, no checks; `vmap` it over a population (the hybrid tracker of §5.5 does)."""
-    ev = edges_from_profiles(state.profile, state.normals, jnp.float32(options.spacing),
-                             jnp.float32(options.min_strength), polarity=options.polarity)
+    strongest edge along each carried profile (`measure.edges`), the pose and shape update,
+    then the new instance's profiles. Returns the new state and the landmarks' mean movement
+    in px. Pure, no checks; `vmap` it over a population (the hybrid tracker of §5.5 does)."""
+    ev = measure.edges(state.profile, state.normals)
     pose, b, x, X, moved = _update(model, state.pose, state.b, state.x, state.X,
                                    state.normals, ev, options)
-    return _observed(model, grey, pose, b, x, X, options), moved
+    return _observed(measure, grey, pose, b, x, X), moved
 
 
 def asm_iteration(
     model: AbstractShapeModel,
+    measure: ContourMeasure,
     grey: PackedImage,
     pose: Similarity2D,
     b: Float[Array, " t"],
@@ -377,11 +282,13 @@ def asm_iteration(
     """One ASM iteration from `(pose, b)`: `asm_step(asm_start(...))`. Returns the new pose,
     the new (constrained) `b`, the new instance in the image `(N, 2)`, and the landmarks'
     mean movement in px. For several iterations in a loop, carry `asm_step`'s state."""
-    state, moved = asm_step(model, grey, asm_start(model, grey, pose, b, options), options)
+    state = asm_start(model, measure, grey, pose, b)
+    state, moved = asm_step(model, measure, grey, state, options)
     return state.pose, state.b, state.X, moved
 
 
-def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions, tol):
+def _level_search(model, measure, image: PreparedImage, level: int, pose, b,
+                  opts: ASMOptions, tol):
     """The iterations on one level, in one `lax.while_loop` carrying an `ASMState`.
 
     Each iteration ends by sampling the grey-level profiles of the instance it has just made,
@@ -395,7 +302,7 @@ def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions,
 
     def body(carry):
         state, it, _, shapes = carry
-        state, moved = asm_step(model, grey, state, opts)
+        state, moved = asm_step(model, measure, grey, state, opts)
         if opts.history:
             shapes = lax.dynamic_update_index_in_dim(shapes, state.X, it, 0)
         return state, it + 1, moved, shapes
@@ -404,19 +311,17 @@ def _level_search(model, image: ASMImage, level: int, pose, b, opts: ASMOptions,
         it, moved = carry[1], carry[2]
         return (it < opts.n_iter) & ~(moved <= tol)
 
-    state = asm_start(model, grey, pose, b, opts)
+    state = asm_start(model, measure, grey, pose, b)
     shapes0 = (jnp.full((opts.n_iter,) + state.X.shape, jnp.nan, jnp.float32) if opts.history
                else None)
     state, it, moved, shapes = lax.while_loop(
         cond, body, (state, jnp.int32(0), jnp.float32(jnp.inf), shapes0))
     pose, b, X = state.pose, state.b, state.X
-    fit = compiled_fitness(opts.closed, opts.n_samples, float(opts.spacing), False, opts.parts)
-    sigma = jnp.float32(half_length(opts.n_samples, opts.spacing) / 2)
     if opts.history:
-        history = fit(image.edges[level], shapes, sigma, 1.0)
+        history = measure.fitness(image, shapes, level)
     else:  # the last iteration's alone (the loop runs at least once: it >= 1)
         history = jnp.full((opts.n_iter,), jnp.nan, jnp.float32).at[it - 1].set(
-            fit(image.edges[level], X, sigma, 1.0))
+            measure.fitness(image, X, level))
     return pose, b, X, it, moved <= tol, history
 
 
@@ -426,15 +331,17 @@ def _scaled(pose: Similarity2D, factor: float) -> Similarity2D:
 
 def asm_search(
     model: AbstractShapeModel,
-    image: ASMImage,
+    measure: ContourMeasure,
+    image: PreparedImage,
     pose: Similarity2D,
     b: Float[Array, " t"],
     options: ASMOptions = ASMOptions(),
 ) -> ASMResult:
-    """The ASM search as a pure function (no checks): `jit` it (`options` static:
-    `jax.jit(asm_search, static_argnames="options")`) and `vmap` it over starting poses and
-    parameters, or over images. `asm` is the checked entry point; the module docstring gives
-    the algorithm."""
+    """The ASM search as a pure function (no checks): `jit` it and `vmap` it over starting
+    poses and parameters, or over images (`measure` and `options` are pytrees without
+    leaves, so they pass through `jit` as ordinary arguments). `image` is
+    `measure.prepare(frame, levels)`. `asm` is the checked entry point; the module docstring
+    gives the algorithm."""
     pose = Similarity2D(
         jnp.asarray(pose.translation, jnp.float32),
         jnp.asarray(pose.scale, jnp.float32),
@@ -445,7 +352,7 @@ def asm_search(
     for level in reversed(range(image.levels)):
         factor = 0.5**level
         pose_l, b, shape, it, done, history = _level_search(
-            model, image, level, _scaled(pose, factor), b, options,
+            model, measure, image, level, _scaled(pose, factor), b, options,
             jnp.float32(options.tol * factor),
         )
         pose = _scaled(pose_l, 1.0 / factor)
@@ -460,44 +367,42 @@ def asm_search(
 # `jax.jit` rather than `equinox.filter_jit`: every model and image leaf is an array, and
 # filter_jit's partitioning of the arguments costs a few hundred µs a call, as much as a
 # whole single-shape search.
-_asm_search_jit = jax.jit(asm_search, static_argnums=(4,))
+_asm_search_jit = jax.jit(asm_search)
+
+_MEASURE_FIELDS = ("n_samples", "spacing", "closed", "parts", "sigma", "smooth",
+                   "full_strength", "polarity", "min_strength")
 
 
-def _check_model(model):
+def _checked(model, measure, options) -> tuple[ContourMeasure, ASMOptions]:
+    """The checks `asm` and `asm_track` share: a 2D model the measure can measure, and the
+    search options (ASMOptions fields as keywords)."""
     if not isinstance(model, AbstractShapeModel):
         raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
     if model.n_dims != 2:
         raise ValueError(f"model: expected a 2D model for image search, got {model.n_dims}D")
-    return model
-
-
-def _options(model, kwargs) -> ASMOptions:
-    opts = ASMOptions(**kwargs)
-    if opts.parts is not None:
-        check_parts(opts.parts, model.n_landmarks)
-    elif model.n_landmarks < (3 if opts.closed else 2):
-        raise ValueError(f"model: expected at least 3 landmarks for a contour, got "
-                         f"{model.n_landmarks}")
-    return opts
-
-
-def _image_for(image, levels, sigma, full_strength, opts: ASMOptions) -> ASMImage:
-    if isinstance(image, ASMImage):
-        return image
-    margin = max(24, margin_for(opts.n_samples, opts.spacing))
-    return prepare_image(image, levels=levels, sigma=sigma, full_strength=full_strength,
-                         margin=margin)
+    if not isinstance(measure, ContourMeasure):
+        raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
+                         f"{type(measure).__name__}")
+    misplaced = sorted(set(options) & set(_MEASURE_FIELDS))
+    if misplaced:
+        raise ValueError(f"{misplaced[0]}: a measurement setting; pass "
+                         f"measure=ContourMeasure({misplaced[0]}=...) instead")
+    unknown = sorted(set(options) - set(ASMOptions.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: not an ASM option; expected some of "
+                         f"{tuple(ASMOptions.__dataclass_fields__)}")
+    measure.check_landmarks(model.n_landmarks)
+    return measure, ASMOptions(**options)
 
 
 def asm(
     model: AbstractShapeModel,
-    image: ArrayIn | ASMImage,
+    image: ArrayIn | PreparedImage,
     pose: Similarity2D,
     b: ArrayIn | None = None,
     *,
+    measure: ContourMeasure = ContourMeasure(),
     levels: int = 1,
-    sigma: float = 1.0,
-    full_strength: float = 0.25,
     **options,
 ) -> ASMResult:
     """Active Shape Model search of `model` in `image` from `pose` (and `b`, default 0).
@@ -505,28 +410,27 @@ def asm(
     The algorithm is in the module docstring (Heap 1998, §2.2.3, eqs 2.7-2.12; §3.5, eq 3.10
     through the model's `residual_to_params`; §4.5, the model's `constrain` after every
     iteration; §6.3.2, weighted and directional updates). One compiled call for the whole
-    search, every level and iteration; it compiles once per model type and size, image size
-    and options.
+    search, every level and iteration; it compiles once per model type and size, image size,
+    measure and options.
 
     **Arguments:**
     - `model`: a 2D shape model (PDM, HybridPDM, HPDM, PolynomialPDM, ...).
-    - `image`: `(H, W)` grey image (intensities nominally in [0, 1]), or an `ASMImage` from
-      `prepare_image` (then `levels`, `sigma`, `full_strength` are its own).
+    - `image`: `(H, W)` grey image (float intensities nominally in [0, 1], or uint8), or a
+      `PreparedImage` from `measure.prepare` (then `levels` is its own).
     - `pose`: the starting `Similarity2D` (model frame -> image).
     - `b`: starting shape parameters `(t,)`.
-    - `levels`, `sigma`, `full_strength`: the pyramid and its smoothing (`prepare_image`).
-    - `**options`: the fields of `ASMOptions` (`n_iter=20`, `n_samples=21`, `spacing=1.0`,
-      `weighting="none"`, `shape_update="exact"`, `polarity=0`, `closed=True`, `parts=None`,
-      `tol=0.01`, `min_strength=0.0`, `history=True`).
+    - `measure`: the `jaxshape.image.ContourMeasure` (profiles, edges, smoothing, fitness).
+    - `levels`: the pyramid's levels, searched coarsest first.
+    - `**options`: the fields of `ASMOptions` (`n_iter=20`, `weighting="none"`,
+      `shape_update="exact"`, `tol=0.01`, `history=True`).
 
     **Returns:** an `ASMResult`.
     """
-    model = _check_model(model)
-    opts = _options(model, options)
-    prepared = _image_for(image, levels, sigma, full_strength, opts)
+    measure, opts = _checked(model, measure, options)
+    prepared = image if isinstance(image, PreparedImage) else measure.prepare(image, levels)
     pose = check_similarity2d(pose)
     b = check_params(model, b)
-    return _asm_search_jit(model, prepared, pose, b, opts)
+    return _asm_search_jit(model, measure, prepared, pose, b, opts)
 
 
 class ASMTrack(eqx.Module):
@@ -541,24 +445,18 @@ class ASMTrack(eqx.Module):
     converged: Bool[Array, " T"]
 
 
-def track_frames(model, frames, pose, b, opts: ASMOptions, levels: int, sigma: float,
-                 full_strength, margin: int) -> ASMTrack:
-    """`asm_track` without the checks: pure, jit-able (everything but arrays static)."""
-
+@functools.partial(jax.jit, static_argnums=(6,))
+def _track_jit(model, measure, frames, pose, b, opts: ASMOptions, levels: int) -> ASMTrack:
     # A track keeps each frame's result, not its fitness history: skip scoring it.
     opts = dataclasses.replace(opts, history=False)
 
     def step(carry, frame):
         pose, b = carry
-        prepared = prepare_levels(frame, levels, sigma, full_strength, margin)
-        r = asm_search(model, prepared, pose, b, opts)
+        r = asm_search(model, measure, measure.prepare(frame, levels), pose, b, opts)
         return (r.pose, r.b), (r.pose, r.b, r.shape, r.fitness, r.n_iter, r.converged)
 
     _, out = lax.scan(step, (pose, b), frames)
     return ASMTrack(*out)
-
-
-_track_jit = jax.jit(track_frames, static_argnums=(4, 5, 6, 8))
 
 
 def asm_track(
@@ -567,32 +465,29 @@ def asm_track(
     pose: Similarity2D,
     b: ArrayIn | None = None,
     *,
+    measure: ContourMeasure = ContourMeasure(),
     levels: int = 1,
-    sigma: float = 1.0,
-    full_strength: float = 0.25,
     **options,
 ) -> ASMTrack:
     """Track with ASM over a sequence (Heap 1998, §2.2.3: "initialising the model in an image
     frame at the final rest position from the previous frame"): frame `k`'s search starts
     from frame `k-1`'s result, the first from `pose`, `b`. The whole sequence is one
-    `lax.scan` in one compiled call, each frame's pyramid and edge image built inside it.
+    `lax.scan` in one compiled call, each frame prepared (`measure.prepare`) inside it.
 
-    **Arguments:** `frames` `(T, H, W)` grey frames; the rest as `asm`.
+    **Arguments:** `frames` `(T, H, W)` grey frames (float, or uint8 divided by 255); the
+    rest as `asm`.
 
     **Returns:** an `ASMTrack`.
     """
-    model = _check_model(model)
-    opts = _options(model, options)
+    measure, opts = _checked(model, measure, options)
+    if getattr(frames, "dtype", None) == np.uint8:
+        frames = np.asarray(frames, np.float32) / 255.0
     frames = as_float_array(frames, "frames")
     if frames.ndim != 3 or frames.shape[0] < 1 or min(frames.shape[1:]) < 1:
         raise ValueError(f"frames: expected a (T, H, W) stack of grey frames with T >= 1, got "
                          f"shape {tuple(frames.shape)}")
     check_finite(frames, "frames")
     levels = check_positive_int(levels, "levels")
-    sigma = check_positive_float(sigma, "sigma", allow_zero=True)
-    full_strength = check_positive_float(full_strength, "full_strength")
     pose = check_similarity2d(pose)
     b = check_params(model, b)
-    margin = max(24, margin_for(opts.n_samples, opts.spacing))
-    return _track_jit(model, jnp.asarray(frames, jnp.float32), pose, b, opts, levels, sigma,
-                      jnp.float32(full_strength), margin)
+    return _track_jit(model, measure, jnp.asarray(frames, jnp.float32), pose, b, opts, levels)

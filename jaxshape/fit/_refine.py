@@ -41,7 +41,6 @@ After every round `b` is moved into the valid shape region (`model.constrain`).
 from __future__ import annotations
 
 import inspect
-from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -51,14 +50,14 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from .._validation import check_positive_float, check_positive_int
-from ..geometry import Similarity2D, check_parts, check_similarity2d, contour_normals
+from ..geometry import Similarity2D, check_similarity2d
+from ..image import ContourMeasure
 from ..image.internal import (
     PackedImage,
     as_packed,
     check_image,
     edge_image,
     fitness_impl,
-    half_length,
     margin_for,
     strongest_edges_packed,
 )
@@ -67,7 +66,6 @@ from ..models.internal import check_params
 
 _SOLVERS = {"fitness": ("bfgs", "nonlinear_cg"),
             "least_squares": ("levenberg_marquardt", "gauss_newton")}
-_FULL_STRENGTH = 0.25  # slope (intensity / px) of a full-strength edge, as `edge_image`
 _SETTLED = 0.1  # "least_squares" has converged when its last round moves < 0.1 sample RMS
 
 
@@ -97,17 +95,13 @@ class RefineResult(eqx.Module):
     converged: Bool[Array, "*P"]
 
 
-class _Options(NamedTuple):  # static: hashable Python values only
-    energy: str
-    solver: str
-    n_steps: int
-    n_samples: int
-    spacing: float
-    closed: bool
-    n_outer: int
-    rtol: float
-    atol: float
-    parts: tuple[tuple[int, int], ...] | None = None
+class _Options(eqx.Module):  # the solver's static settings; the measurement is `measure`
+    energy: str = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
+    n_steps: int = eqx.field(static=True)
+    n_outer: int = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
 
 
 def _split(model, y):
@@ -133,12 +127,12 @@ def _scales(model, y, prior):
     return jnp.where(ms > 1e-12, jnp.sqrt(ms), 1.0)
 
 
-def _fitness_energy(y, model, edges, sigma, temperature, prior, opts):
+def _fitness_energy(y, model, measure, edges, sigma, temperature, prior):
     r"""$E(y) = -F_\tau(\mathbf{X}(y)) + \frac{\text{prior}}{2N\sigma^2}|z|^2$ (packed edges)."""
     x = _instance(model, y)
-    f = fitness_impl(edges, x, sigma, temperature, closed=opts.closed,
-                      n_samples=opts.n_samples, spacing=opts.spacing, smooth=True,
-                      parts=opts.parts)
+    f = fitness_impl(edges, x, sigma, temperature, closed=measure.closed,
+                     n_samples=measure.n_samples, spacing=measure.spacing, smooth=True,
+                     parts=measure.parts)
     return -f + 0.5 * prior * jnp.sum(y[4:] ** 2) / (x.shape[0] * sigma * sigma)
 
 
@@ -173,13 +167,13 @@ def _solver(opts):
     return optx.GaussNewton(rtol, atol)
 
 
-def _continuation(edges, opts):
+def _continuation(edges, measure, opts):
     """The fitness energy's edge images, one per round, packed: `S` blurred by a Gaussian of
     s.d. `β_r = (L/4) 2^{-r}` px in round `r` (in one FFT, on `S` padded by replicating its
     border), and `S` itself in the last round."""
-    betas = np.asarray([half_length(opts.n_samples, opts.spacing) / 4 / 2**r
-                        for r in range(opts.n_outer - 1)], np.float32)
-    margin = margin_for(opts.n_samples, opts.spacing)
+    betas = np.asarray([measure.half_length / 4 / 2**r for r in range(opts.n_outer - 1)],
+                       np.float32)
+    margin = margin_for(measure.n_samples, measure.spacing)
     images = edges[None]
     if betas.size:
         pad = int(np.ceil(3 * betas[0]))
@@ -194,7 +188,7 @@ def _continuation(edges, opts):
     return jax.vmap(lambda s: as_packed(s, margin).pixels)(images)
 
 
-def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts):
+def _refine_one(y0, model, measure, grey, edges, blurred, sigma, temperature, prior, opts):
     solver = _solver(opts)
 
     def fitness_round(y, pixels):
@@ -202,8 +196,8 @@ def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts
         scale = _scales(model, y, prior)
 
         def objective(u, _):  # σ² E: curvature ~1 per px², so BFGS's first step is sensible
-            return sigma * sigma * _fitness_energy(y + u / scale, model, packed, sigma,
-                                                   temperature, prior, opts)
+            return sigma * sigma * _fitness_energy(y + u / scale, model, measure, packed, sigma,
+                                                   temperature, prior)
 
         sol = optx.minimise(objective, solver, jnp.zeros_like(y), max_steps=opts.n_steps,
                             throw=False)
@@ -211,10 +205,10 @@ def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts
 
     def ls_round(y, _):
         x = _instance(model, y)
-        normals = contour_normals(x, opts.closed, opts.parts)  # fixed for the round: point-to-line
-        ev = strongest_edges_packed(grey, x, normals, opts.n_samples, opts.spacing,
-                              jnp.float32(0.0), polarity=0)
-        w = jnp.minimum(ev.weight / (_FULL_STRENGTH * opts.spacing), 1.0)
+        normals = measure.normals(x)  # fixed for the round: point-to-line
+        ev = strongest_edges_packed(grey, x, normals, measure.n_samples, measure.spacing,
+                                    jnp.float32(measure.min_strength), polarity=measure.polarity)
+        w = jnp.minimum(ev.weight / (measure.full_strength * measure.spacing), 1.0)
         targets = x + ev.movement
         scale = _scales(model, y, prior)
 
@@ -230,7 +224,7 @@ def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts
         if opts.energy == "fitness":
             y_new, sol = fitness_round(y, pixels)
             y_new = _constrain(model, y_new)
-            energy = _fitness_energy(y_new, model, edges, sigma, temperature, prior, opts)
+            energy = _fitness_energy(y_new, model, measure, edges, sigma, temperature, prior)
         else:
             y_new, sol, problem = ls_round(y, pixels)
             y_new = _constrain(model, y_new)
@@ -239,39 +233,47 @@ def _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts
         ok = sol.result == optx.RESULTS.successful
         if opts.energy == "least_squares":  # and the targets have settled
             move = _instance(model, y_new) - _instance(model, y)
-            ok = ok & (jnp.sqrt(jnp.mean(jnp.sum(move * move, -1))) <= _SETTLED * opts.spacing)
+            ok = ok & (jnp.sqrt(jnp.mean(jnp.sum(move * move, -1)))
+                       <= _SETTLED * measure.spacing)
         return (y_new, steps + sol.stats["num_steps"].astype(jnp.int32), ok, energy), None
 
     init = (y0, jnp.int32(0), jnp.bool_(False), jnp.float32(0.0))
     (y, steps, ok, energy), _ = jax.lax.scan(round_, init, blurred, length=opts.n_outer)
     pose, b = _split(model, y)
     shape = _instance(model, y)
-    fit = fitness_impl(edges, shape, sigma, 1.0, closed=opts.closed, n_samples=opts.n_samples,
-                        spacing=opts.spacing, smooth=False, parts=opts.parts)
+    fit = fitness_impl(edges, shape, sigma, 1.0, closed=measure.closed,
+                       n_samples=measure.n_samples, spacing=measure.spacing, smooth=False,
+                       parts=measure.parts)
     return RefineResult(pose, b, shape, fit, energy, steps, ok)
 
 
 @eqx.filter_jit
-def _refine_core(model, image, edges, pose, b, sigma, temperature, prior, opts, batched):
+def _refine_core(model, measure, image, edges, pose, b, sigma, temperature, prior, opts,
+                 batched):
     grey = as_packed(image.astype(jnp.float32))
-    blurred = _continuation(edges, opts) if opts.energy == "fitness" else None
-    edges = as_packed(edges, margin_for(opts.n_samples, opts.spacing))
+    blurred = _continuation(edges, measure, opts) if opts.energy == "fitness" else None
+    edges = as_packed(edges, margin_for(measure.n_samples, measure.spacing))
     sd = model.param_sd.astype(jnp.float32)
 
     def one(p, bb):
         y0 = jnp.concatenate([p.translation, jnp.log(p.scale)[None], p.angle[None],
                               bb / jnp.where(sd > 0, sd, 1.0)])
-        return _refine_one(y0, model, grey, edges, blurred, sigma, temperature, prior, opts)
+        return _refine_one(y0, model, measure, grey, edges, blurred, sigma, temperature, prior,
+                           opts)
 
     return jax.vmap(one)(pose, b) if batched else one(pose, b)
 
 
-def _prepare(model, image, pose, b, energy, solver, n_steps, n_samples, spacing, sigma,
-             temperature, prior, closed, rtol, atol, n_outer, edges, parts, batch):
+def _prepare(model, image, pose, b, measure, energy, solver, n_steps, temperature, prior,
+             rtol, atol, n_outer, edges, batch):
     if not isinstance(model, AbstractShapeModel):
         raise ValueError(f"model: expected a shape model, got {type(model).__name__}")
     if model.n_dims != 2:
         raise ValueError(f"model: expected a 2D model, got landmarks in {model.n_dims}D")
+    if not isinstance(measure, ContourMeasure):
+        raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
+                         f"{type(measure).__name__}")
+    measure.check_landmarks(model.n_landmarks)
     image = check_image(image)
     if not isinstance(image, jax.Array | np.ndarray):
         raise ValueError("image: expected a plain (H, W) grey image, not a PackedImage")
@@ -283,10 +285,6 @@ def _prepare(model, image, pose, b, energy, solver, n_steps, n_samples, spacing,
                          f"got {solver!r}")
     n_steps = check_positive_int(n_steps, "n_steps")
     n_outer = check_positive_int(n_outer, "n_outer")
-    n_samples = check_positive_int(n_samples, "n_samples", minimum=3)
-    spacing = check_positive_float(spacing, "spacing")
-    sigma = half_length(n_samples, spacing) / 2 if sigma is None else check_positive_float(
-        sigma, "sigma")
     temperature = check_positive_float(temperature, "temperature")
     prior = check_positive_float(prior, "prior", allow_zero=True)
     rtol = check_positive_float(rtol, "rtol")
@@ -294,26 +292,23 @@ def _prepare(model, image, pose, b, energy, solver, n_steps, n_samples, spacing,
     pose = check_similarity2d(pose, "poses" if batch else "pose", batch=batch)
     b = check_params(model, b, "bs" if batch else "b", pose.scale.shape)
     if edges is None:
-        edges = edge_image(image)
+        edges = edge_image(image, sigma=measure.smooth, full_strength=measure.full_strength)
     else:
         edges = check_image(edges, "edges")
         if getattr(edges, "shape", None) != image.shape:
             raise ValueError(f"edges: expected a plain edge image of the image's shape "
                              f"{tuple(image.shape)}, got {getattr(edges, 'shape', edges)}")
-    parts = check_parts(parts, model.n_landmarks)
-    opts = _Options(energy, solver, n_steps, n_samples, spacing, bool(closed), n_outer, rtol,
-                    atol, parts)
-    dyn = [jnp.float32(v) for v in (sigma, temperature, prior)]
+    opts = _Options(energy, solver, n_steps, n_outer, rtol, atol)
+    dyn = [jnp.float32(v) for v in (measure.sigma, temperature, prior)]
     edges = jnp.asarray(edges, jnp.float32)
-    return _refine_core(model, jnp.asarray(image, jnp.float32), edges, pose, b, *dyn, opts,
-                        batch)
+    return _refine_core(model, measure, jnp.asarray(image, jnp.float32), edges, pose, b, *dyn,
+                        opts, batch)
 
 
-def refine(model, image, pose, b=None, *, energy: str = "fitness",
-           solver: str | None = None, n_steps: int = 50, n_samples: int = 21,
-           spacing: float = 1.0, sigma: float | None = None, temperature: float = 0.05,
-           prior: float = 1.0, closed: bool = True, rtol: float = 1e-4, atol: float = 1e-4,
-           n_outer: int = 5, edges=None, parts=None) -> RefineResult:
+def refine(model, image, pose, b=None, *, measure: ContourMeasure = ContourMeasure(),
+           energy: str = "fitness", solver: str | None = None, n_steps: int = 50,
+           temperature: float = 0.05, prior: float = 1.0, rtol: float = 1e-4,
+           atol: float = 1e-4, n_outer: int = 5, edges=None) -> RefineResult:
     r"""Refine a model instance's pose and shape against an image by optimisation.
 
     Optimises `y = (t_x, t_y, log s, θ, z = b/σ_b)`, the instance being
@@ -329,8 +324,9 @@ def refine(model, image, pose, b=None, *, energy: str = "fitness",
     - `energy="least_squares"` (`"levenberg_marquardt"`, default, or `"gauss_newton"`): each
       round takes the strongest edge along every normal $n_i$ of the current instance
       (`image.strongest_edges` on `image`: targets $T_i = X_i + dX_i$, strengths $W_i$),
-      weights $w_i = \min(W_i / (0.25\,\Delta), 1)$ (the edge's slope against the
-      full-strength slope of `edge_image`; Δ = `spacing`), and, with $n_i$, $T_i$, $w_i$
+      weights $w_i = \min(W_i / (f_s\,\Delta), 1)$ (the edge's slope against the
+      full-strength slope $f_s$ = `measure.full_strength`; Δ = `measure.spacing`), and, with
+      $n_i$, $T_i$, $w_i$
       fixed, minimises
       $\frac12\sum_i w_i\,\rho(r_i) + \frac{\text{prior}}{2}|z|^2$,
       $r_i = n_i \cdot (X_i(y) - T_i)$ px: point-to-line distances, so landmarks may slide
@@ -343,30 +339,30 @@ def refine(model, image, pose, b=None, *, energy: str = "fitness",
 
     Finally the hard fitness of the result is reported. A solve that meets no tolerance
     within `n_steps` returns its last iterate (`throw=False`; `converged=False`); on a blank
-    image only the prior acts. Compiled once per model structure, image size and set of
-    static options (`energy`, `solver`, `n_steps`, `n_samples`, `spacing`, `closed`,
-    `n_outer`, `rtol`, `atol`); `sigma`, `temperature` and `prior` are traced.
+    image only the prior acts. Compiled once per model structure, image size, measure and
+    set of static options (`energy`, `solver`, `n_steps`, `n_outer`, `rtol`, `atol`);
+    `temperature` and `prior` are traced.
 
     **Arguments:**
     - `model`: any 2D shape model (the protocol of `models.AbstractShapeModel`).
     - `image`: `(H, W)` grey image, intensities in `[0, 1]`.
     - `pose`: the starting `Similarity2D`; `b`: starting parameters `(t,)` (default 0).
     - `energy`, `solver`: as above. `n_steps`: the most solver steps per round.
-    - `n_samples`, `spacing`, `closed`: the normals' sampling, as `image.fitness`
-      (`n_samples >= 3`).
-    - `sigma`: the fitness's proximity s.d. and the Cauchy scale, px (default `L/2`).
+    - `measure`: the `jaxshape.image.ContourMeasure`: the normals' sampling and the
+      contour's structure (`n_samples`, `spacing`, `closed`, `parts`), the fitness's
+      proximity s.d. `sigma` (also the Cauchy scale), the edge image's smoothing and full
+      strength, and the edge search's `polarity` and `min_strength`.
     - `temperature`: the soft-max temperature τ of `smooth_fitness`.
     - `prior`: the strength of the Gaussian shape prior (0: none).
     - `rtol`, `atol`: the solvers' Cauchy tolerances on the pixel-scaled step and the energy.
     - `n_outer`: the number of rounds.
-    - `edges`: the `(H, W)` edge image `S` (default `image.edge_image(image)`).
-    - `parts`: optional static `(start, stop)` landmark ranges, each a contour of its own
-      (`jaxshape.geometry.contour_normals`), e.g. the lamp's four outlines.
+    - `edges`: the `(H, W)` edge image `S` (default `image.edge_image(image)` with the
+      measure's `smooth` and `full_strength`).
 
     **Returns:** a `RefineResult`.
     """
-    return _prepare(model, image, pose, b, energy, solver, n_steps, n_samples, spacing, sigma,
-                    temperature, prior, closed, rtol, atol, n_outer, edges, parts, False)
+    return _prepare(model, image, pose, b, measure, energy, solver, n_steps, temperature, prior,
+                    rtol, atol, n_outer, edges, False)
 
 
 def refine_many(model, image, poses, bs=None, **options) -> RefineResult:
@@ -388,6 +384,6 @@ def refine_many(model, image, poses, bs=None, **options) -> RefineResult:
     return _prepare(model, image, poses, bs, *(values[k] for k in _OPTION_NAMES), True)
 
 
-_OPTION_NAMES = ("energy", "solver", "n_steps", "n_samples", "spacing", "sigma", "temperature",
-                 "prior", "closed", "rtol", "atol", "n_outer", "edges", "parts")
+_OPTION_NAMES = ("measure", "energy", "solver", "n_steps", "temperature", "prior", "rtol", "atol",
+                 "n_outer", "edges")
 _DEFAULTS = {k: inspect.signature(refine).parameters[k].default for k in _OPTION_NAMES}

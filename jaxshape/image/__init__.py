@@ -4,6 +4,9 @@
 - Bilinear sampling and grey-level profiles along contour normals (`PackedImage`: the image
   padded and flattened, one windowed gather per sample).
 - The strongest edge along each normal: the ASM's suggested movements and weights.
+- `ContourMeasure`: every setting of the measurement along contour normals in one object,
+  with pure methods to prepare a frame (`PreparedImage`), sample profiles, find edges and
+  score fitness; the ASM, CONDENSATION, the hybrid tracker and refinement all take it.
 - The contour fitness function shared by the ASM, CONDENSATION and the hybrid tracker, and a
   smooth variant for gradient-based refinement.
 """
@@ -13,6 +16,8 @@ from ._evidence import edge_image as edge_image
 from ._evidence import strongest_edges as strongest_edges
 from ._fitness import fitness as fitness
 from ._fitness import smooth_fitness as smooth_fitness
+from ._measure import ContourMeasure as ContourMeasure
+from ._measure import PreparedImage as PreparedImage
 from ._profiles import PackedImage as PackedImage
 from ._profiles import bilinear as bilinear
 from ._profiles import pack_image as pack_image

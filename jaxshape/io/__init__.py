@@ -4,7 +4,6 @@
 """
 
 from .._atomic import atomic_path as atomic_path
-from .._atomic import atomic_write as atomic_write
 from ._asf import AsfShape as AsfShape
 from ._asf import read_asf as read_asf
 from ._imm import ImmHands as ImmHands

@@ -33,6 +33,7 @@ from ._topology import geodesic_sphere as geodesic_sphere
 from ._topology import mesh_edges as mesh_edges
 from ._topology import simplex_sphere as simplex_sphere
 from ._topology import vertex_normals as vertex_normals
+from ._track3d import TRACK3D_MEASURE as TRACK3D_MEASURE
 from ._track3d import Evidence3D as Evidence3D
 from ._track3d import PoseErrors as PoseErrors
 from ._track3d import Track3DOptions as Track3DOptions

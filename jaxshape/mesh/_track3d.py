@@ -26,7 +26,6 @@ model's pose in one frame starts the next. `track3d` runs a whole sequence in on
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import equinox as eqx
 import jax
@@ -43,7 +42,8 @@ from .._validation import (
     check_positive_int,
 )
 from ..geometry import Similarity3D
-from ..image.internal import check_image, check_polarity, pack, strongest_edges_packed
+from ..image import ContourMeasure
+from ..image.internal import check_image, gaussian_taps, pack, smooth_axis
 from ..models import AbstractShapeModel
 from ._camera import View, boundary_vertices, check_views
 from ._occlusion import occluded_vertices
@@ -53,44 +53,39 @@ from ._update3d import model_update
 SHAPE_UPDATES = ("exact", "diagonal")
 
 
-@dataclasses.dataclass(frozen=True)
-class Track3DOptions:
-    """The settings of the 3D tracker (hashable). All but `directional` and `fixed_scale`
-    are static (one compilation per distinct set); those two only change arithmetic and are
-    passed into the compiled tracker as arrays.
+TRACK3D_MEASURE = ContourMeasure(smooth=0.0)
+"""The 3D tracker's default measurement: 21 samples 1 px apart along each projected normal,
+either polarity, on the unsmoothed frame (`jaxshape.image.ContourMeasure`)."""
 
-    - `n_samples`, `spacing`: `K` profile samples per boundary vertex, `spacing` px apart, so
-      the edge search reaches `±(K-1)/2 * spacing` px along the projected normal.
-    - `polarity`: 0 (either), +1 or -1 (intensity falling outwards: a bright object on a
-      dark background), as `jaxshape.image.strongest_edges`.
-    - `min_strength`: the intensity change an edge must exceed to count.
-    - `max_angle_deg`: a vertex is on the boundary when its normal is within this angle of
-      the image plane (§6.3.1: 30°).
-    - `occlusion`: drop vertices a facet occludes (eqs 6.19-6.20).
-    - `occlusion_chunk`: optional vertices per block in the occlusion test (memory bound).
-    - `directional`: the directional weights of eqs 6.15-6.18 (else "simply weighted").
-    - `fixed_scale`: hold the scale `s` constant (§6.4).
-    - `n_iter`: iterations per frame (the thesis: 1).
-    - `shape_update`: `"exact"` (normal equations) or `"diagonal"` (eq 6.14 as printed).
+
+class Track3DOptions(eqx.Module):
+    """The settings of the 3D tracker beyond its measurement (the `ContourMeasure` passed
+    beside them gives the edge search: `n_samples`, `spacing`, `polarity`, `min_strength`,
+    and the frame's `smooth`ing). All but `directional` and `fixed_scale` are static (one
+    compilation per distinct set); those two only change arithmetic and are passed into the
+    compiled tracker as arrays.
+
+    - `max_angle_deg` (30): a vertex is on the boundary when its normal is within this angle
+      of the image plane (§6.3.1: 30°).
+    - `occlusion` (True): drop vertices a facet occludes (eqs 6.19-6.20).
+    - `occlusion_chunk` (None): optional vertices per block in the occlusion test (memory).
+    - `directional` (True): the directional weights of eqs 6.15-6.18 (else "simply
+      weighted").
+    - `fixed_scale` (False): hold the scale `s` constant (§6.4).
+    - `n_iter` (1): iterations per frame (the thesis: 1).
+    - `shape_update` (`"exact"`): `"exact"` (normal equations) or `"diagonal"` (eq 6.14 as
+      printed).
     """
 
-    n_samples: int = 21
-    spacing: float = 1.0
-    polarity: int = 0
-    min_strength: float = 0.0
-    max_angle_deg: float = 30.0
-    occlusion: bool = True
-    occlusion_chunk: int | None = None
-    directional: bool = True
-    fixed_scale: bool = False
-    n_iter: int = 1
-    shape_update: str = "exact"
+    max_angle_deg: float = eqx.field(static=True, default=30.0)
+    occlusion: bool = eqx.field(static=True, default=True)
+    occlusion_chunk: int | None = eqx.field(static=True, default=None)
+    directional: bool = eqx.field(static=True, default=True)
+    fixed_scale: bool = eqx.field(static=True, default=False)
+    n_iter: int = eqx.field(static=True, default=1)
+    shape_update: str = eqx.field(static=True, default="exact")
 
-    def __post_init__(self):
-        n = check_positive_int(self.n_samples, "n_samples", minimum=3)
-        spacing = check_positive_float(self.spacing, "spacing")
-        check_polarity(self.polarity)
-        strength = check_positive_float(self.min_strength, "min_strength", allow_zero=True)
+    def __check_init__(self):
         angle = check_positive_float(self.max_angle_deg, "max_angle_deg")
         if angle > 90.0:
             raise ValueError(f"max_angle_deg: expected an angle in (0, 90], got {angle}")
@@ -102,11 +97,8 @@ class Track3DOptions:
                 f"shape_update: expected one of {SHAPE_UPDATES}, got {self.shape_update!r}"
             )
         for name in ("occlusion", "directional", "fixed_scale"):
-            object.__setattr__(self, name, bool(getattr(self, name)))
-        object.__setattr__(self, "n_samples", n)
-        object.__setattr__(self, "spacing", spacing)
-        object.__setattr__(self, "min_strength", strength)
-        object.__setattr__(self, "max_angle_deg", angle)
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: expected True or False, got {getattr(self, name)!r}")
 
 
 class Track3DState(eqx.Module):
@@ -176,13 +168,12 @@ def posed_points(model, state: Track3DState) -> Float[Array, "N 3"]:
 
 
 def _view_evidence(packed, X, normals, view: View, faces, opts: Track3DOptions,
-                   directional):
+                   measure: ContourMeasure, directional):
     boundary = boundary_vertices(normals, view, opts.max_angle_deg)
     n2 = view.project_vectors(normals)
     length = jnp.linalg.norm(n2, axis=-1, keepdims=True)
     n2 = jnp.where(length > 0, n2 / jnp.where(length > 0, length, 1.0), 0.0)
-    edges = strongest_edges_packed(packed, view.project(X), n2, opts.n_samples, opts.spacing,
-                             jnp.float32(opts.min_strength), polarity=opts.polarity)
+    edges = measure.edges(measure.profiles(packed, view.project(X), n2), n2)
     ok = boundary & (length[:, 0] > 0)
     if opts.occlusion:
         ok = ok & ~occluded_vertices(view.to_frame(X), faces, chunk_size=opts.occlusion_chunk)
@@ -197,14 +188,16 @@ def _view_evidence(packed, X, normals, view: View, faces, opts: Track3DOptions,
 
 
 def gather_evidence(model, topology: SimplexTopology, views: tuple[View, ...], packed,
-                    state: Track3DState, opts: Track3DOptions, directional=None) -> Evidence3D:
-    """Steps 1-2 of the module docstring for one frame (a `PackedImage` every view samples).
-    Pure, no checks. `directional` (default `opts.directional`) may be a traced bool."""
+                    state: Track3DState, opts: Track3DOptions,
+                    measure: ContourMeasure = TRACK3D_MEASURE, directional=None) -> Evidence3D:
+    """Steps 1-2 of the module docstring for one frame (a `PackedImage` every view samples,
+    the frame's grey levels). Pure, no checks. `directional` (default
+    `opts.directional`) may be a traced bool."""
     if directional is None:
         directional = opts.directional
     X = posed_points(model, state)
     normals = vertex_normals(X, topology.neighbours)
-    per_view = [_view_evidence(packed, X, normals, v, topology.faces, opts, directional)
+    per_view = [_view_evidence(packed, X, normals, v, topology.faces, opts, measure, directional)
                 for v in views]
     W, dX, direction, M = (jnp.stack(parts) for parts in zip(*per_view))
     best = jnp.argmax(W, axis=0)  # the strongest measurement of each vertex (§6.5.1)
@@ -215,9 +208,9 @@ def gather_evidence(model, topology: SimplexTopology, views: tuple[View, ...], p
 
 
 def _iteration(model, topology, views, packed, state: Track3DState, opts: Track3DOptions,
-               flags):
+               measure, flags):
     directional, fixed_scale = flags
-    ev = gather_evidence(model, topology, views, packed, state, opts, directional)
+    ev = gather_evidence(model, topology, views, packed, state, opts, measure, directional)
     # eq 6.18: the same per-axis weights as eq 6.15; else W_i I (eq 6.14)
     iso = ev.weight[:, None, None] * jnp.eye(3, dtype=ev.weight.dtype)
     Wb = jnp.where(directional, ev.translation_weights, iso)
@@ -232,17 +225,29 @@ def _flags(opts: Track3DOptions, flags):
     return (opts.directional, opts.fixed_scale) if flags is None else flags
 
 
+def _grey(image, measure: ContourMeasure):
+    """The frame's grey levels, smoothed by the measure and packed with a 1 px margin: each
+    profile sample is clamped to the frame on its own (the 2D searches' wider margin, which
+    clamps each landmark instead, reads the same values but rounds the sample positions
+    differently, and a 3D track is sensitive to that over a sequence)."""
+    image = image.astype(jnp.float32)
+    if measure.smooth > 0:
+        taps = gaussian_taps(measure.smooth)
+        image = smooth_axis(smooth_axis(image, taps, 0), taps, 1)
+    return pack(image, 1)
+
+
 def step_frame(model, topology, views, image, state: Track3DState, opts: Track3DOptions,
-               flags=None):
+               measure: ContourMeasure = TRACK3D_MEASURE, flags=None):
     """`opts.n_iter` iterations on one `(H, W)` frame: `(state', n_evidence)`. Pure.
     `flags`: optional traced `(directional, fixed_scale)` overriding `opts`'."""
     flags = _flags(opts, flags)
-    packed = pack(image.astype(jnp.float32), 1)
+    packed = _grey(image, measure)
     if opts.n_iter == 1:
-        return _iteration(model, topology, views, packed, state, opts, flags)
+        return _iteration(model, topology, views, packed, state, opts, measure, flags)
 
     def body(carry, _):
-        new, count = _iteration(model, topology, views, packed, carry, opts, flags)
+        new, count = _iteration(model, topology, views, packed, carry, opts, measure, flags)
         return new, count
 
     state, counts = lax.scan(body, state, None, length=opts.n_iter)
@@ -256,26 +261,23 @@ def _split(opts: Track3DOptions):
     return static, (jnp.asarray(opts.directional), jnp.asarray(opts.fixed_scale))
 
 
-@functools.partial(jax.jit, static_argnames=("opts",))
-def _step_jit(model, topology, views, image, state, opts, flags):
-    return step_frame(model, topology, views, image, state, opts, flags)
+@jax.jit
+def _step_jit(model, topology, views, image, state, opts, measure, flags):
+    return step_frame(model, topology, views, image, state, opts, measure, flags)
 
 
-def track_frames(model, topology, views, frames, state: Track3DState, opts: Track3DOptions,
-                 flags=None):
-    """`track3d` without the checks: pure, jit-able."""
-    flags = _flags(opts, flags)
+@jax.jit
+def _track_jit(model, topology, views, frames, state: Track3DState, opts: Track3DOptions,
+               measure, flags):
+    """`track3d` without the checks."""
 
     def step(carry, frame):
-        new, count = step_frame(model, topology, views, frame, carry, opts, flags)
+        new, count = step_frame(model, topology, views, frame, carry, opts, measure, flags)
         p = new.pose
         return new, (p.translation, p.scale, p.rotation, new.b, count)
 
     _, out = lax.scan(step, state, frames)
     return Track3DResult(*out)
-
-
-_track_jit = jax.jit(track_frames, static_argnames=("opts",))
 
 
 def _check_model(model, topology) -> AbstractShapeModel:
@@ -314,12 +316,16 @@ def _check_state(model, state) -> Track3DState:
     return Track3DState(Similarity3D(f32(p.translation), f32(p.scale), f32(p.rotation)), f32(b))
 
 
-def _check_options(options) -> Track3DOptions:
+def _check_options(options, measure):
     if options is None:
-        return Track3DOptions()
+        options = Track3DOptions()
     if not isinstance(options, Track3DOptions):
         raise ValueError(f"options: expected a Track3DOptions, got {type(options).__name__}")
-    return options
+    if not isinstance(measure, ContourMeasure):
+        raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
+                         f"{type(measure).__name__}")
+    static, flags = _split(options)
+    return static, measure, flags
 
 
 def track3d_step(
@@ -329,6 +335,8 @@ def track3d_step(
     image: ArrayIn,
     state: Checked,
     options: Checked = None,
+    *,
+    measure: Checked = TRACK3D_MEASURE,
 ) -> tuple[Track3DState, Int[Array, ""]]:
     """One frame of 3D PDM tracking (Heap 1998, §6.3-6.5): `options.n_iter` iterations of
     evidence gathering and the weighted update (module docstring). Compiled once per
@@ -343,6 +351,8 @@ def track3d_step(
     - `image`: `(H, W)` grey image.
     - `state`: the `Track3DState` to start from.
     - `options`: `Track3DOptions`.
+    - `measure`: the `jaxshape.image.ContourMeasure` of the edge search along each projected
+      normal (default `TRACK3D_MEASURE`: unsmoothed frames).
 
     **Returns:** `(state', n_evidence)`, the number of vertices with evidence in the last
     iteration.
@@ -353,7 +363,7 @@ def track3d_step(
     if not hasattr(image, "shape"):
         raise ValueError("image: expected a plain (H, W) image")
     state = _check_state(model, state)
-    return _step_jit(model, topology, views, image, state, *_split(_check_options(options)))
+    return _step_jit(model, topology, views, image, state, *_check_options(options, measure))
 
 
 def track3d(
@@ -363,13 +373,15 @@ def track3d(
     init_state: Checked,
     views: Checked = None,
     options: Checked = None,
+    *,
+    measure: Checked = TRACK3D_MEASURE,
 ) -> Track3DResult:
     """Track a 3D PDM over a sequence of 2D frames (Heap 1998, §6.3-6.5): each frame starts
     from the previous frame's result, the first from `init_state`; the whole sequence is one
     `lax.scan` in one compiled call (no retrace for another sequence of the same size).
 
     **Arguments:**
-    - `model`, `topology`, `views`, `options`: as `track3d_step`.
+    - `model`, `topology`, `views`, `options`, `measure`: as `track3d_step`.
     - `frames`: `(T, H, W)` grey frames, `T >= 1` (with a mirror rig, each frame is the
       combined image both views sample).
     - `init_state`: the `Track3DState` for the first frame.
@@ -385,7 +397,7 @@ def track3d(
     check_finite(frames, "frames")
     state = _check_state(model, init_state)
     return _track_jit(model, topology, views, jnp.asarray(frames, jnp.float32), state,
-                      *_split(_check_options(options)))
+                      *_check_options(options, measure))
 
 
 def posed_trajectory(model, result: Checked) -> Float[Array, "T N 3"]:

@@ -41,6 +41,7 @@ from ._sequences import state_sequence as state_sequence
 # --- CONDENSATION (resampling, tracker) ---
 # isort: split
 from ._condensation import Condensation as Condensation
+from ._condensation import CondensationOptions as CondensationOptions
 from ._condensation import CondensationTrack as CondensationTrack
 from ._condensation import FrameEstimate as FrameEstimate
 from ._resample import RESAMPLERS as RESAMPLERS

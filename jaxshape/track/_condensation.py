@@ -55,9 +55,7 @@ from .._validation import (
     check_positive_float,
     check_positive_int,
 )
-from ..fit import ASMImage, prepare_levels
-from ..geometry import check_parts
-from ..image.internal import check_profile_args, compiled_fitness, half_length, margin_for
+from ..image import ContourMeasure, PreparedImage
 from ..models import AbstractShapeModel
 from ._resample import _IMPLS, RESAMPLERS, _ess, _normalise
 from ._state import POSE_DIM, AbstractDynamics, Particles, shapes_of
@@ -144,36 +142,15 @@ def _xy(value, name: str, *, non_negative: bool = False):
     return jnp.asarray(arr)
 
 
-class Condensation(eqx.Module):
-    """The CONDENSATION tracker (Heap 1998, §2.2.4, §5.3; the module docstring gives one
-    frame's steps).
+class CondensationOptions(eqx.Module):
+    """CONDENSATION's settings beyond the model, dynamics and measurement (all static: one
+    compilation per distinct set).
 
-    **Fields** (arguments of the constructor; all but `model`, `dynamics`, `refiner` static):
-    - `model`: a 2D shape model (PDM, HPDM, ...; its `constrain`, `param_sd`, and for an HPDM
-      `membership`, are used).
-    - `dynamics`: an `AbstractDynamics`, the propagation function; its `dim` must be
-      `4 + model.n_params`.
-    - `n_particles`: `P`, the population size.
-    - `resampling`: `"systematic"` (default), `"stratified"` or `"multinomial"`.
-    - `likelihood`: `"fitness"` (`log w = log f`, the thesis) or `"exponential"`
+    **Fields:**
+    - `resampling` (`"systematic"`): `"systematic"`, `"stratified"` or `"multinomial"`.
+    - `likelihood` (`"fitness"`): `"fitness"` (`log w = log f`, the thesis) or `"exponential"`
       (`log w = f / temperature`); `temperature` (0.05) is used only by the latter.
-    - `constrain`: apply `model.constrain` to `b` after propagation (and in `init`).
-    - `n_samples` (21), `spacing` (1.0), `closed` (True), `parts` (None), `sigma` (default
-      `L / 2`, `L = (n_samples - 1) / 2 * spacing`): the fitness function's settings
-      (`jaxshape.image.fitness`).
-    - `smooth` (1.0 px), `full_strength` (0.25): each frame's preparation, as
-      `jaxshape.fit.prepare_image` (Gaussian smoothing, edge strength saturation).
-    - `refiner`: None, or the hook of the hybrid tracker (§5.5). Called once per frame after
-      propagation, constraint and measurement as
-      `refiner(key, model, particles, fitness, image) -> particles`, with `particles` the
-      population (`Particles`, leaves `(P, ...)`), `fitness` `(P,)` its fitness on this
-      frame, and `image` the frame's `jaxshape.fit.ASMImage` (one level, smoothed grey
-      levels and edge strengths, packed with a margin of at least 24 px). It must be pure
-      and traceable (it runs inside `lax.scan`), and return a population of the same
-      shapes and dtypes (it may move `s`, and set `s_prev` and `patch` as it sees fit; it
-      should keep `b` in the valid region itself, e.g. through an ASM's own constraint).
-      The fitness is then measured again on the refined population and weights it.
-      An `eqx.Module` with a `__call__` is the natural form.
+    - `constrain` (True): apply `model.constrain` to `b` after propagation (and in `init`).
     - `reseed` (0.0): the fraction of the population drawn afresh every frame from the prior
       over the whole frame (translation uniform over it, scale in `scale_range`, angle in
       `DEFAULT_ANGLE`, `b` from the model's prior) instead of being resampled: the other
@@ -183,31 +160,79 @@ class Condensation(eqx.Module):
       and its scale to `scale_range`, so a population with nothing to follow (blank frames,
       the object gone) diffuses inside the frame instead of drifting away without bound.
     - `scale_range` (`DEFAULT_SCALE`): `(low, high)` scales for `reseed` and `confine`.
-    - `weights_sharding`: None, or a `jax.sharding.Sharding` the log weights are constrained
+    - `weights_sharding` (None): a `jax.sharding.Sharding` the log weights are constrained
       to before resampling (`track.run_sharded` sets it to replicated, so the cumulative
       weights are summed in the same order as on one device and the same particles are
       chosen).
     """
 
-    model: AbstractShapeModel
-    dynamics: AbstractDynamics
-    n_particles: int = eqx.field(static=True)
     resampling: str = eqx.field(static=True)
     likelihood: str = eqx.field(static=True)
     temperature: float = eqx.field(static=True)
     constrain: bool = eqx.field(static=True)
-    n_samples: int = eqx.field(static=True)
-    spacing: float = eqx.field(static=True)
-    closed: bool = eqx.field(static=True)
-    parts: tuple[tuple[int, int], ...] | None = eqx.field(static=True)
-    sigma: float = eqx.field(static=True)
-    smooth: float = eqx.field(static=True)
-    full_strength: float = eqx.field(static=True)
-    refiner: Any
-    weights_sharding: Any = eqx.field(static=True)
     reseed: float = eqx.field(static=True)
     confine: bool = eqx.field(static=True)
     scale_range: tuple[float, float] = eqx.field(static=True)
+    weights_sharding: Any = eqx.field(static=True)
+
+    def __init__(self, resampling: str = "systematic", likelihood: str = "fitness",
+                 temperature: float = 0.05, constrain: bool = True, reseed: float = 0.0,
+                 confine: bool = False, scale_range: Any = DEFAULT_SCALE,
+                 weights_sharding: Any = None):
+        if resampling not in RESAMPLERS:
+            raise ValueError(f"resampling: expected one of {tuple(RESAMPLERS)}, got "
+                             f"{resampling!r}")
+        self.resampling = resampling
+        if likelihood not in LIKELIHOODS:
+            raise ValueError(f"likelihood: expected one of {LIKELIHOODS}, got {likelihood!r}")
+        self.likelihood = likelihood
+        self.temperature = check_positive_float(temperature, "temperature")
+        self.constrain = bool(constrain)
+        reseed = check_positive_float(reseed, "reseed", allow_zero=True)
+        if reseed >= 1.0:
+            raise ValueError(f"reseed: expected a fraction in [0, 1), got {reseed!r}")
+        self.reseed = reseed
+        self.confine = bool(confine)
+        self.scale_range = _pair(scale_range, "scale_range", positive=True)
+        if weights_sharding is not None and not isinstance(weights_sharding,
+                                                           jax.sharding.Sharding):
+            raise ValueError(f"weights_sharding: expected None or a jax.sharding.Sharding, got "
+                             f"{type(weights_sharding).__name__}")
+        self.weights_sharding = weights_sharding
+
+
+class Condensation(eqx.Module):
+    """The CONDENSATION tracker (Heap 1998, §2.2.4, §5.3; the module docstring gives one
+    frame's steps).
+
+    **Fields** (arguments of the constructor):
+    - `model`: a 2D shape model (its `constrain`, `param_sd` and `membership` are used).
+    - `dynamics`: an `AbstractDynamics`, the propagation function; its `dim` must be
+      `4 + model.n_params`.
+    - `n_particles` (static): `P`, the population size.
+    - `measure`: the `jaxshape.image.ContourMeasure` each frame is prepared and scored with
+      (its smoothing and edge strength; the fitness's samples, spacing, contour structure and
+      proximity), and that a `refiner` measures with too.
+    - `options`: a `CondensationOptions` (resampling, likelihood, constraint, reseeding, ...).
+    - `refiner`: None, or the hook of the hybrid tracker (§5.5). Called once per frame after
+      propagation, constraint and measurement as
+      `refiner(key, model, measure, particles, fitness, image) -> particles`, with
+      `particles` the population (`Particles`, leaves `(P, ...)`), `fitness` `(P,)` its
+      fitness on this frame, and `image` the frame's `jaxshape.image.PreparedImage` (one
+      level, its grey levels and edge strengths). It must be pure and traceable (it runs
+      inside `lax.scan`), and return a population of the same shapes and dtypes (it may
+      move `s`, and set `s_prev` and `patch` as it sees fit; it should keep `b` in the valid
+      region itself, e.g. through an ASM's own constraint). The fitness is then measured
+      again on the refined population and weights it. An `eqx.Module` with a `__call__` is
+      the natural form (`jaxshape.track.ASMRefiner`).
+    """
+
+    model: AbstractShapeModel
+    dynamics: AbstractDynamics
+    n_particles: int = eqx.field(static=True)
+    measure: ContourMeasure
+    options: CondensationOptions
+    refiner: Any
 
     def __init__(
         self,
@@ -215,22 +240,9 @@ class Condensation(eqx.Module):
         dynamics: Any,
         n_particles: Any,
         *,
-        resampling: Any = "systematic",
-        likelihood: Any = "fitness",
-        temperature: Any = 0.05,
-        constrain: bool = True,
-        n_samples: Any = 21,
-        spacing: Any = 1.0,
-        closed: bool = True,
-        parts: Any = None,
-        sigma: Any = None,
-        smooth: Any = 1.0,
-        full_strength: Any = 0.25,
+        measure: Any = ContourMeasure(),
+        options: Any = CondensationOptions(),
         refiner: Any = None,
-        weights_sharding: Any = None,
-        reseed: Any = 0.0,
-        confine: bool = False,
-        scale_range: Any = DEFAULT_SCALE,
     ):
         if not isinstance(model, AbstractShapeModel):
             raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
@@ -249,44 +261,20 @@ class Condensation(eqx.Module):
         self.n_particles = check_positive_int(n_particles, "n_particles")
         if self.n_particles > (1 << 24):
             raise ValueError(f"n_particles: expected at most {1 << 24}, got {n_particles}")
-        if resampling not in RESAMPLERS:
-            raise ValueError(f"resampling: expected one of {tuple(RESAMPLERS)}, got "
-                             f"{resampling!r}")
-        self.resampling = resampling
-        if likelihood not in LIKELIHOODS:
-            raise ValueError(f"likelihood: expected one of {LIKELIHOODS}, got {likelihood!r}")
-        self.likelihood = likelihood
-        self.temperature = check_positive_float(temperature, "temperature")
-        self.constrain = bool(constrain)
-        n_samples, spacing = check_profile_args(n_samples, spacing)
-        if n_samples % 2 == 0:
-            raise ValueError(f"n_samples: expected an odd number (so that the landmark itself "
-                             f"is sampled), got {n_samples}")
-        self.n_samples, self.spacing = int(n_samples), float(spacing)
-        self.closed = bool(closed)
-        if model.n_landmarks < (3 if self.closed else 2):
-            raise ValueError(f"model: expected at least {3 if self.closed else 2} landmarks "
-                             f"for a contour, got {model.n_landmarks}")
-        self.parts = check_parts(parts, model.n_landmarks)
-        self.sigma = (half_length(self.n_samples, self.spacing) / 2 if sigma is None
-                      else check_positive_float(sigma, "sigma"))
-        self.smooth = check_positive_float(smooth, "smooth", allow_zero=True)
-        self.full_strength = check_positive_float(full_strength, "full_strength")
+        if not isinstance(measure, ContourMeasure):
+            raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
+                             f"{type(measure).__name__}")
+        measure.check_landmarks(model.n_landmarks)
+        self.measure = measure
+        if not isinstance(options, CondensationOptions):
+            raise ValueError(f"options: expected a jaxshape.track.CondensationOptions, got "
+                             f"{type(options).__name__}")
+        self.options = options
         if refiner is not None and not callable(refiner):
-            raise ValueError(f"refiner: expected None or a callable (key, model, particles, "
-                             f"fitness, image) -> particles, got {type(refiner).__name__}")
+            raise ValueError(f"refiner: expected None or a callable (key, model, measure, "
+                             f"particles, fitness, image) -> particles, got "
+                             f"{type(refiner).__name__}")
         self.refiner = refiner
-        if weights_sharding is not None and not isinstance(weights_sharding,
-                                                           jax.sharding.Sharding):
-            raise ValueError(f"weights_sharding: expected None or a jax.sharding.Sharding, got "
-                             f"{type(weights_sharding).__name__}")
-        self.weights_sharding = weights_sharding
-        reseed = check_positive_float(reseed, "reseed", allow_zero=True)
-        if reseed >= 1.0:
-            raise ValueError(f"reseed: expected a fraction in [0, 1), got {reseed!r}")
-        self.reseed = reseed
-        self.confine = bool(confine)
-        self.scale_range = _pair(scale_range, "scale_range", positive=True)
 
     # ---- properties ---------------------------------------------------------------------
 
@@ -299,25 +287,19 @@ class Condensation(eqx.Module):
     def n_reseeded(self) -> int:
         """How many particles each frame draws from the prior (`round(reseed P)`, leaving at
         least one to resample)."""
-        return min(int(round(self.reseed * self.n_particles)), self.n_particles - 1)
-
-    @property
-    def margin(self) -> int:
-        """The packing margin of each frame's `ASMImage`."""
-        return max(24, margin_for(self.n_samples, self.spacing))
+        return min(int(round(self.options.reseed * self.n_particles)), self.n_particles - 1)
 
     # ---- pure pieces ----------------------------------------------------------------------
 
-    def _fitness(self, image: ASMImage, s):
-        fit = compiled_fitness(self.closed, self.n_samples, self.spacing, False, self.parts)
+    def _fitness(self, image: PreparedImage, s):
         shapes = shapes_of(self.model, s)
-        f = fit(image.edges[0], shapes, jnp.float32(self.sigma), jnp.float32(1.0))
+        f = self.measure.fitness(image, shapes)
         return jnp.where(jnp.isfinite(f), f, 0.0), shapes
 
     def _log_weights(self, f):
-        if self.likelihood == "fitness":
+        if self.options.likelihood == "fitness":
             return jnp.log(jnp.maximum(f, FITNESS_FLOOR))
-        return f / jnp.float32(self.temperature)
+        return f / jnp.float32(self.options.temperature)
 
     def _constrain_b(self, b):
         # One vmap for small populations (cheaper to compile); cache-sized chunks for large.
@@ -326,55 +308,53 @@ class Condensation(eqx.Module):
         return self.model.constrain_many(b, _CHUNK)
 
     def _constrained(self, population: Particles) -> Particles:
-        if not self.constrain:
+        if not self.options.constrain:
             return population
         b = self._constrain_b(population.s[:, POSE_DIM:])
         s = jnp.concatenate([population.s[:, :POSE_DIM], b.astype(population.s.dtype)], -1)
         return Particles(s, population.s_prev, population.patch)
 
-    def _prepare(self, frame) -> ASMImage:
-        if isinstance(frame, ASMImage):
+    def _prepare(self, frame) -> PreparedImage:
+        if isinstance(frame, PreparedImage):
             return frame
-        if frame.dtype == jnp.uint8:
-            frame = frame.astype(jnp.float32) / 255.0
-        frame = frame.astype(jnp.float32)
         # Without a refiner only the edge strengths are read: skip packing the grey levels.
-        return prepare_levels(frame, 1, self.smooth, jnp.float32(self.full_strength),
-                              self.margin, grey=self.refiner is not None)
+        return self.measure._prepare(frame, 1, grey=self.refiner is not None)
 
-    def _frame_prior(self, key, image: ASMImage, n: int) -> Particles:
-        h, w = image.edges[0].height, image.edges[0].width
+    def _frame_prior(self, key, image: PreparedImage, n: int) -> Particles:
+        h, w = image.height, image.width
         half = jnp.asarray([(w - 1) / 2, (h - 1) / 2], jnp.float32)
-        lo, hi = self.scale_range
+        lo, hi = self.options.scale_range
         return self._init(key, half, half, jnp.log(jnp.asarray([lo, hi], jnp.float32)),
                           jnp.asarray(DEFAULT_ANGLE, jnp.float32), n)
 
-    def _confined(self, population: Particles, image: ASMImage) -> Particles:
-        h, w = image.edges[0].height, image.edges[0].width
-        lo = jnp.asarray([0.0, 0.0, math.log(self.scale_range[0])], population.s.dtype)
-        hi = jnp.asarray([w - 1.0, h - 1.0, math.log(self.scale_range[1])], population.s.dtype)
+    def _confined(self, population: Particles, image: PreparedImage) -> Particles:
+        h, w = image.height, image.width
+        lo_s, hi_s = self.options.scale_range
+        lo = jnp.asarray([0.0, 0.0, math.log(lo_s)], population.s.dtype)
+        hi = jnp.asarray([w - 1.0, h - 1.0, math.log(hi_s)], population.s.dtype)
         s = population.s.at[:, :3].set(jnp.clip(population.s[:, :3], lo, hi))
         return Particles(s, population.s_prev, population.patch)
 
-    def _step(self, key, population: Particles, log_weights, image: ASMImage):
+    def _step(self, key, population: Particles, log_weights, image: PreparedImage):
         k_resample, k_propagate, k_refine = jax.random.split(key, 3)
         n_new = self.n_reseeded
         if n_new:  # only then, so that runs without reseeding keep their random streams
             k_refine, k_reseed = jax.random.split(k_refine)
-        if self.weights_sharding is not None:  # e.g. replicated, so resampling sums in order
-            log_weights = lax.with_sharding_constraint(log_weights, self.weights_sharding)
-        index = _IMPLS[self.resampling](k_resample, log_weights, self.n_particles - n_new)
+        opts = self.options
+        if opts.weights_sharding is not None:  # e.g. replicated, so resampling sums in order
+            log_weights = lax.with_sharding_constraint(log_weights, opts.weights_sharding)
+        index = _IMPLS[opts.resampling](k_resample, log_weights, self.n_particles - n_new)
         chosen = jax.tree.map(lambda leaf: leaf[index], population)
         moved = self._constrained(self.dynamics.propagate_many(k_propagate, chosen))
         if n_new:
             fresh = self._frame_prior(k_reseed, image, n_new)
             moved = jax.tree.map(lambda a, b: jnp.concatenate([a, b.astype(a.dtype)]),
                                  moved, fresh)
-        if self.confine:
+        if opts.confine:
             moved = self._confined(moved, image)
         f, shapes = self._fitness(image, moved.s)
         if self.refiner is not None:
-            moved = self.refiner(k_refine, self.model, moved, f, image)
+            moved = self.refiner(k_refine, self.model, self.measure, moved, f, image)
             f, shapes = self._fitness(image, moved.s)
         new_log_weights = self._log_weights(f)
         estimate = self._estimate(image, moved, new_log_weights, f, shapes)
@@ -405,7 +385,7 @@ class Condensation(eqx.Module):
         theta = jax.random.uniform(k_a, (p,), jnp.float32, angle[0], angle[1])
         sd = jnp.asarray(self.model.param_sd, jnp.float32)
         b = sd * jax.random.normal(k_b, (p, t), jnp.float32)
-        if self.constrain:
+        if self.options.constrain:
             b = self._constrain_b(b).astype(jnp.float32)
         s = jnp.concatenate([translation, log_s[:, None], theta[:, None], b], axis=-1)
         patch = jax.vmap(self.model.membership)(b).astype(jnp.int32)
@@ -450,13 +430,14 @@ class Condensation(eqx.Module):
         - `key`: a `jax.random` key.
         - `particles`: the previous population (`P` particles, `s` `(P, d)`).
         - `log_weights`: `(P,)` its log weights (zeros: uniform).
-        - `frame`: `(H, W)` grey image (float in [0, 1], or uint8), or an `ASMImage` of it.
+        - `frame`: `(H, W)` grey image (float in [0, 1], or uint8), or a `PreparedImage` of it
+          (`measure.prepare(frame)`, with its grey levels when there is a refiner).
 
         **Returns:** `(particles, log_weights, estimate)`: the new population, its log
         weights and the frame's `FrameEstimate`.
         """
         self._check_population(particles, log_weights)
-        if not isinstance(frame, ASMImage):
+        if not isinstance(frame, PreparedImage):
             frame = jnp.asarray(frame)
             if frame.ndim != 2 or min(frame.shape) < 1:
                 raise ValueError(f"frame: expected a grey image of shape (H, W), got shape "

@@ -37,6 +37,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from .._validation import check_positive_int
 from ..fit import ASMOptions, ASMState, asm_start, asm_step
+from ..image import ContourMeasure, PreparedImage
 from ._state import POSE_DIM, Particles, pose_of, state_vector
 
 
@@ -70,8 +71,9 @@ class ASMRefiner(eqx.Module):
       cheaper: at the thesis's 50 iterations over 50 particles, 4 (13 lanes, 4 rounds)
       costs about 0.7x the refinement of 8 (7 lanes, 8 rounds) on a CPU
       (`benchmarks/fig5_8.py`); with fitness in `[0, 1]` a quota above 4 is rare.
-    - `options`: the `ASMOptions` of each iteration (`n_iter` and `tol` are not used; its
-      `closed`, `parts`, `n_samples`, `spacing` should match the tracker's fitness).
+    - `options`: the `ASMOptions` of each iteration (its `weighting` and `shape_update`;
+      `n_iter`, `tol` and `history` are not used). The profiles and edges are the tracker's
+      own `measure`, passed in each call, so the refiner measures as the tracker scores.
     """
 
     budget: int = eqx.field(static=True, default=50)
@@ -90,9 +92,9 @@ class ASMRefiner(eqx.Module):
         """`W = ⌈budget / max_per_particle⌉`, the particles iterated together in a round."""
         return -(-self.budget // self.max_per_particle)
 
-    def __call__(self, key, model, particles: Particles, fitness: Float[Array, " P"],
-                 image) -> Particles:
-        """Refine a population `(P, d)` on the frame's `ASMImage` (its finest level)."""
+    def __call__(self, key, model, measure: ContourMeasure, particles: Particles,
+                 fitness: Float[Array, " P"], image: PreparedImage) -> Particles:
+        """Refine a population `(P, d)` on the frame's `PreparedImage` (its finest level)."""
         del key  # deterministic
         grey = image.grey[0]
         opts = self.options
@@ -100,7 +102,7 @@ class ASMRefiner(eqx.Module):
         lanes = min(self.lanes, counts.shape[0])
         # every particle's search state, profiles included, carried between rounds (so each
         # round's samples feed one consumer: the carry)
-        state = jax.vmap(lambda s: asm_start(model, grey, pose_of(s), s[POSE_DIM:], opts))(
+        state = jax.vmap(lambda s: asm_start(model, measure, grey, pose_of(s), s[POSE_DIM:]))(
             particles.s)
 
         def cond(carry):
@@ -110,7 +112,7 @@ class ASMRefiner(eqx.Module):
             owed, state = carry
             index, active = serve(owed, lanes)
             old = jax.tree.map(lambda leaf: leaf[index], state)
-            new = jax.vmap(lambda st: _step(model, grey, st, opts))(old)
+            new = jax.vmap(lambda st: _step(model, measure, grey, st, opts))(old)
             keep = jax.tree.map(
                 lambda n, o: jnp.where(active.reshape((-1,) + (1,) * (n.ndim - 1)), n, o),
                 new, old)
@@ -131,8 +133,8 @@ def serve(owed: Int[Array, " P"], lanes: int) -> tuple[Int[Array, " W"], Bool[Ar
     return index, owed[index] > 0
 
 
-def _step(model, grey, state: ASMState, options) -> ASMState:
-    new, _ = asm_step(model, grey, state, options)
+def _step(model, measure, grey, state: ASMState, options) -> ASMState:
+    new, _ = asm_step(model, measure, grey, state, options)
     # an iteration that collapses the scale (or meets no edges in a degenerate frame) leaves
     # the particle where it was rather than poisoning the population with NaN
     ok = (jnp.all(jnp.isfinite(state_vector(new.pose, new.b))) & (new.pose.scale > 0)
@@ -147,17 +149,18 @@ def hybrid_tracker(
     *,
     budget: int = 50,
     max_per_particle: int = 4,
-    asm_options: ASMOptions | None = None,
-    **condensation,
+    asm_options: ASMOptions = ASMOptions(),
+    measure: ContourMeasure = ContourMeasure(),
+    options=None,
 ):
-    """The §5.5 hybrid tracker: `Condensation(model, dynamics, n_particles, refiner=
-    ASMRefiner(budget, max_per_particle, options))` (the thesis: 50 particles, 50 ASM cycles
-    per frame). `asm_options` defaults to `ASMOptions` with the tracker's `closed`, `parts`,
-    `n_samples` and `spacing`; `**condensation` are `Condensation`'s keyword arguments."""
-    from ._condensation import Condensation
+    """The §5.5 hybrid tracker: `Condensation(model, dynamics, n_particles, measure=measure,
+    options=options, refiner=ASMRefiner(budget, max_per_particle, asm_options))` (the
+    thesis: 50 particles, 50 ASM cycles per frame); `options` a `CondensationOptions`
+    (default: its defaults). The refiner's ASM iterations measure with the tracker's
+    `measure`."""
+    from ._condensation import Condensation, CondensationOptions
 
-    if asm_options is None:
-        keys = ("closed", "parts", "n_samples", "spacing")
-        asm_options = ASMOptions(**{k: condensation[k] for k in keys if k in condensation})
     refiner = ASMRefiner(budget, max_per_particle, asm_options)
-    return Condensation(model, dynamics, n_particles, refiner=refiner, **condensation)
+    return Condensation(model, dynamics, n_particles, measure=measure,
+                        options=CondensationOptions() if options is None else options,
+                        refiner=refiner)

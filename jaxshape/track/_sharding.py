@@ -85,7 +85,8 @@ def run_sharded(
         log_weights = jnp.zeros((p,), jnp.float32)
     tracker._check_population(init, log_weights, "init")
     # resample from replicated weights: the cumulative sums then run in one device's order
-    tracker = dataclasses.replace(tracker, weights_sharding=NamedSharding(mesh, P()))
+    options = dataclasses.replace(tracker.options, weights_sharding=NamedSharding(mesh, P()))
+    tracker = dataclasses.replace(tracker, options=options)
     init = shard_particles(init, mesh)
     log_weights = jax.device_put(jnp.asarray(log_weights, jnp.float32),
                                  NamedSharding(mesh, P(AXIS)))

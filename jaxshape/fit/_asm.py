@@ -51,22 +51,20 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int
 
 from .._reduce import split_mean
 from .._validation import (
     ArrayIn,
-    as_float_array,
-    check_finite,
     check_positive_float,
     check_positive_int,
 )
 from ..geometry import Similarity2D, check_similarity2d
 from ..image import ContourMeasure, PackedImage, PreparedImage
+from ..image.internal import check_frames, check_measure
 from ..models import AbstractShapeModel
-from ..models.internal import check_params
+from ..models.internal import check_model, check_params
 
 WEIGHTINGS = ("none", "weighted", "directional")
 SHAPE_UPDATES = ("exact", "diagonal")
@@ -376,13 +374,8 @@ _MEASURE_FIELDS = ("n_samples", "spacing", "closed", "parts", "sigma", "smooth",
 def _checked(model, measure, options) -> tuple[ContourMeasure, ASMOptions]:
     """The checks `asm` and `asm_track` share: a 2D model the measure can measure, and the
     search options (ASMOptions fields as keywords)."""
-    if not isinstance(model, AbstractShapeModel):
-        raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
-    if model.n_dims != 2:
-        raise ValueError(f"model: expected a 2D model for image search, got {model.n_dims}D")
-    if not isinstance(measure, ContourMeasure):
-        raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
-                         f"{type(measure).__name__}")
+    check_model(model, 2, "image search")
+    check_measure(measure, model.n_landmarks)
     misplaced = sorted(set(options) & set(_MEASURE_FIELDS))
     if misplaced:
         raise ValueError(f"{misplaced[0]}: a measurement setting; pass "
@@ -391,7 +384,6 @@ def _checked(model, measure, options) -> tuple[ContourMeasure, ASMOptions]:
     if unknown:
         raise ValueError(f"{unknown[0]}: not an ASM option; expected some of "
                          f"{tuple(ASMOptions.__dataclass_fields__)}")
-    measure.check_landmarks(model.n_landmarks)
     return measure, ASMOptions(**options)
 
 
@@ -480,14 +472,8 @@ def asm_track(
     **Returns:** an `ASMTrack`.
     """
     measure, opts = _checked(model, measure, options)
-    if getattr(frames, "dtype", None) == np.uint8:
-        frames = np.asarray(frames, np.float32) / 255.0
-    frames = as_float_array(frames, "frames")
-    if frames.ndim != 3 or frames.shape[0] < 1 or min(frames.shape[1:]) < 1:
-        raise ValueError(f"frames: expected a (T, H, W) stack of grey frames with T >= 1, got "
-                         f"shape {tuple(frames.shape)}")
-    check_finite(frames, "frames")
+    frames = check_frames(frames)
     levels = check_positive_int(levels, "levels")
     pose = check_similarity2d(pose)
     b = check_params(model, b)
-    return _track_jit(model, measure, jnp.asarray(frames, jnp.float32), pose, b, opts, levels)
+    return _track_jit(model, measure, frames, pose, b, opts, levels)

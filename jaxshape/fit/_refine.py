@@ -56,13 +56,13 @@ from ..image.internal import (
     PackedImage,
     as_packed,
     check_image,
+    check_measure,
     edge_image,
     fitness_impl,
     margin_for,
     strongest_edges_packed,
 )
-from ..models import AbstractShapeModel
-from ..models.internal import check_params
+from ..models.internal import check_model, check_params
 
 _SOLVERS = {"fitness": ("bfgs", "nonlinear_cg"),
             "least_squares": ("levenberg_marquardt", "gauss_newton")}
@@ -266,14 +266,8 @@ def _refine_core(model, measure, image, edges, pose, b, sigma, temperature, prio
 
 def _prepare(model, image, pose, b, measure, energy, solver, n_steps, temperature, prior,
              rtol, atol, n_outer, edges, batch):
-    if not isinstance(model, AbstractShapeModel):
-        raise ValueError(f"model: expected a shape model, got {type(model).__name__}")
-    if model.n_dims != 2:
-        raise ValueError(f"model: expected a 2D model, got landmarks in {model.n_dims}D")
-    if not isinstance(measure, ContourMeasure):
-        raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
-                         f"{type(measure).__name__}")
-    measure.check_landmarks(model.n_landmarks)
+    check_model(model, 2, "image refinement")
+    check_measure(measure, model.n_landmarks)
     image = check_image(image)
     if not isinstance(image, jax.Array | np.ndarray):
         raise ValueError("image: expected a plain (H, W) grey image, not a PackedImage")

@@ -23,7 +23,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._validation import ArrayIn, check_positive_float, check_positive_int, is_tracer
+from .._validation import (
+    ArrayIn,
+    as_float_array,
+    check_finite,
+    check_positive_float,
+    check_positive_int,
+    is_tracer,
+)
 from ..geometry import check_parts, contour_normals
 from ._evidence import EdgeEvidence, _edge_image, _gaussian_taps, _smooth_axis
 from ._evidence import edges_from_profiles as _edges_from_profiles
@@ -205,6 +212,36 @@ class ContourMeasure(eqx.Module):
         edges = image.edges[level] if isinstance(image, PreparedImage) else image
         fit = compiled_fitness(self.closed, self.n_samples, self.spacing, False, self.parts)
         return fit(edges, shapes, jnp.float32(self.sigma), jnp.float32(1.0))
+
+
+def check_measure(measure, n_landmarks: int) -> ContourMeasure:
+    """`measure` as a `ContourMeasure` that can measure a contour of `n_landmarks`, or a
+    `ValueError` naming `measure` (or `model` / `parts`, from `check_landmarks`)."""
+    if not isinstance(measure, ContourMeasure):
+        raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
+                         f"{type(measure).__name__}")
+    measure.check_landmarks(n_landmarks)
+    return measure
+
+
+def check_frames(frames, min_size: int = 1):
+    """A `(T, H, W)` stack of grey frames as a finite float32 JAX array (uint8 divided by
+    255), `T >= 1` and `H, W >= min_size`, or a `ValueError` naming `frames`."""
+    if not isinstance(frames, jax.Array):
+        try:
+            frames = np.asarray(frames)
+        except Exception as exc:
+            raise ValueError(f"frames: expected a numeric (T, H, W) array, got "
+                             f"{type(frames).__name__} ({exc})") from None
+    if frames.dtype == np.uint8:
+        frames = jnp.asarray(frames, jnp.float32) / 255.0
+    frames = as_float_array(frames, "frames")
+    if frames.ndim != 3 or frames.shape[0] < 1 or min(frames.shape[1:]) < min_size:
+        size = "" if min_size <= 1 else f" and H, W >= {min_size}"
+        raise ValueError(f"frames: expected a (T, H, W) stack of grey frames with T >= 1"
+                         f"{size}, got shape {tuple(frames.shape)}")
+    check_finite(frames, "frames")
+    return jnp.asarray(frames, jnp.float32)
 
 
 @functools.partial(jax.jit, static_argnums=(2, 3))

@@ -11,6 +11,7 @@ from ._evidence import _strongest_edges as strongest_edges_packed
 from ._evidence import edge_image, edges_from_profiles
 from ._fitness import _fitness_impl as fitness_impl
 from ._fitness import compiled_fitness
+from ._measure import check_frames, check_measure
 from ._peaks import check_polarity, peak_changes
 from ._profiles import (
     PackedImage,
@@ -42,7 +43,8 @@ from ._volume import check_volume
 
 __all__ = [
     "CanvasStyle", "PackedImage", "SUPERSAMPLE", "as_packed", "blur_and_noise", "canvas_style",
-    "check_image", "check_intensity", "check_polarity", "check_profile_args", "check_size",
+    "check_frames", "check_image", "check_intensity", "check_measure", "check_polarity",
+    "check_profile_args", "check_size",
     "check_volume", "compiled_fitness", "draw_clutter", "edge_image", "edge_strength_image",
     "edges_from_profiles", "fill_polygons", "finish_canvas", "fitness_impl", "gaussian_taps",
     "half_length", "margin_for", "pack", "pack_volume", "peak_changes", "profile_offsets",

@@ -43,8 +43,9 @@ from .._validation import (
 )
 from ..geometry import Similarity3D
 from ..image import ContourMeasure
-from ..image.internal import check_image, gaussian_taps, pack, smooth_axis
+from ..image.internal import check_frames, check_image, gaussian_taps, pack, smooth_axis
 from ..models import AbstractShapeModel
+from ..models.internal import check_model
 from ._camera import View, boundary_vertices, check_views
 from ._occlusion import occluded_vertices
 from ._topology import SimplexTopology, vertex_normals
@@ -281,12 +282,7 @@ def _track_jit(model, topology, views, frames, state: Track3DState, opts: Track3
 
 
 def _check_model(model, topology) -> AbstractShapeModel:
-    if not isinstance(model, AbstractShapeModel):
-        raise ValueError(f"model: expected a jaxshape shape model (e.g. PDM), got "
-                         f"{type(model).__name__}")
-    if model.n_dims != 3:
-        raise ValueError(f"model: expected a 3D model (landmarks of dimension 3), got "
-                         f"dimension {model.n_dims}")
+    check_model(model, 3, "3D tracking")
     if not isinstance(topology, SimplexTopology):
         raise ValueError(f"topology: expected a SimplexTopology, got {type(topology).__name__}")
     if model.n_landmarks != topology.n_vertices:
@@ -390,13 +386,9 @@ def track3d(
     """
     model = _check_model(model, topology)
     views = check_views(views)
-    frames = as_float_array(frames, "frames")
-    if frames.ndim != 3 or frames.shape[0] < 1 or min(frames.shape[1:]) < 1:
-        raise ValueError(f"frames: expected a (T, H, W) stack of grey frames with T >= 1, got "
-                         f"shape {tuple(frames.shape)}")
-    check_finite(frames, "frames")
+    frames = check_frames(frames)
     state = _check_state(model, init_state)
-    return _track_jit(model, topology, views, jnp.asarray(frames, jnp.float32), state,
+    return _track_jit(model, topology, views, frames, state,
                       *_check_options(options, measure))
 
 

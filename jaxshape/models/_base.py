@@ -19,6 +19,17 @@ from .._validation import as_float_array, check_finite, is_float32
 from ..geometry import AbstractSimilarity, align_shapes, estimate_similarity
 
 
+def check_model(model, n_dims: int, what: str):
+    """`model` as a jaxshape shape model of `n_dims`-dimensional landmarks, or a `ValueError`
+    naming `model` (`what`: what it is for, e.g. "image search")."""
+    if not isinstance(model, AbstractShapeModel):
+        raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
+    if model.n_dims != n_dims:
+        raise ValueError(f"model: expected a {n_dims}D model for {what}, got a "
+                         f"{model.n_dims}D one")
+    return model
+
+
 def check_params(model, b, name: str = "b", batch_shape: tuple = ()):
     """Shape parameters `b` for `model` checked at an entry point: shape
     `batch_shape + (model.n_params,)`, finite, as strongly typed float32 (passed through when

@@ -2,6 +2,6 @@
 so that no other package reaches into this one's private modules. Not a user's API (that is
 `jaxshape.models`)."""
 
-from ._base import check_params
+from ._base import check_model, check_params
 
-__all__ = ["check_params"]
+__all__ = ["check_model", "check_params"]

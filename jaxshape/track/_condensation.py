@@ -56,7 +56,9 @@ from .._validation import (
     check_positive_int,
 )
 from ..image import ContourMeasure, PreparedImage
+from ..image.internal import check_frames, check_measure
 from ..models import AbstractShapeModel
+from ..models.internal import check_model
 from ._resample import _IMPLS, RESAMPLERS, _ess, _normalise
 from ._state import POSE_DIM, AbstractDynamics, Particles, shapes_of
 
@@ -244,11 +246,7 @@ class Condensation(eqx.Module):
         options: Any = CondensationOptions(),
         refiner: Any = None,
     ):
-        if not isinstance(model, AbstractShapeModel):
-            raise ValueError(f"model: expected a jaxshape shape model, got {type(model).__name__}")
-        if model.n_dims != 2:
-            raise ValueError(f"model: expected a 2D model for image tracking, got "
-                             f"{model.n_dims}D")
+        check_model(model, 2, "image tracking")
         if not isinstance(dynamics, AbstractDynamics):
             raise ValueError(f"dynamics: expected a jaxshape.track.AbstractDynamics, got "
                              f"{type(dynamics).__name__}")
@@ -261,11 +259,7 @@ class Condensation(eqx.Module):
         self.n_particles = check_positive_int(n_particles, "n_particles")
         if self.n_particles > (1 << 24):
             raise ValueError(f"n_particles: expected at most {1 << 24}, got {n_particles}")
-        if not isinstance(measure, ContourMeasure):
-            raise ValueError(f"measure: expected a jaxshape.image.ContourMeasure, got "
-                             f"{type(measure).__name__}")
-        measure.check_landmarks(model.n_landmarks)
-        self.measure = measure
+        self.measure = check_measure(measure, model.n_landmarks)
         if not isinstance(options, CondensationOptions):
             raise ValueError(f"options: expected a jaxshape.track.CondensationOptions, got "
                              f"{type(options).__name__}")
@@ -510,20 +504,7 @@ class Condensation(eqx.Module):
 
 
 def _check_frames(frames):
-    if not isinstance(frames, jax.Array):
-        try:
-            frames = np.asarray(frames)
-        except Exception as exc:
-            raise ValueError(f"frames: expected a numeric (T, H, W) array, got "
-                             f"{type(frames).__name__} ({exc})") from None
-    if frames.dtype == np.uint8:
-        frames = jnp.asarray(frames, jnp.float32) / 255.0
-    frames = as_float_array(frames, "frames")
-    if frames.ndim != 3 or frames.shape[0] < 1 or min(frames.shape[1:]) < 2:
-        raise ValueError(f"frames: expected a (T, H, W) stack of grey frames with T >= 1 and "
-                         f"H, W >= 2, got shape {tuple(frames.shape)}")
-    check_finite(frames, "frames")
-    return jnp.asarray(frames, jnp.float32)
+    return check_frames(frames, min_size=2)
 
 
 @eqx.filter_jit

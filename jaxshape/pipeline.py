@@ -17,7 +17,6 @@ the shape in the image, its fitness and its HPDM patch.
 from __future__ import annotations
 
 import time
-from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -42,7 +41,7 @@ OPTIONS = track.CondensationOptions(likelihood="exponential", temperature=0.05)
 MEASURE = image.ContourMeasure(closed=False)
 
 
-class TrackRecord(NamedTuple):
+class TrackRecord(eqx.Module):
     """One tracker's output over `T` frames (NumPy arrays).
 
     - `states`: `(T, 4 + t)` the estimate's state `(t_x, t_y, log s, θ, b)` (CONDENSATION:

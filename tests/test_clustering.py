@@ -70,7 +70,7 @@ def test_kmeans_same_key_same_result_different_keys_differ(getkey):
     x = arc(getkey())
     key = getkey()
     a, b = kmeans(key, x, 10), kmeans(key, x, 10)
-    for u, v in zip(a, b):
+    for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_array_equal(u, v)
     inertias = {float(kmeans(getkey(), x, 10, n_init=1).inertia) for _ in range(6)}
     assert len(inertias) > 1

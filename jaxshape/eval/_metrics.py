@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -17,7 +15,7 @@ from ..models import PDM, AbstractShapeModel
 from ._nearest import nearest_neighbours
 
 
-class Accuracy(NamedTuple):
+class Accuracy(eqx.Module):
     """`percent` is D̂ (eq. 4.9); `displacement` is D (eq. 4.8, model-frame units);
     `model_size` the mean height of the test shapes; `per_shape` each shape's mean landmark
     displacement."""
@@ -28,7 +26,7 @@ class Accuracy(NamedTuple):
     per_shape: Float[Array, " L"]
 
 
-class Specificity(NamedTuple):
+class Specificity(eqx.Module):
     """`error` is the `percentile`-th percentile of the distances `t_e` (eq. 4.10) from
     constrained random points to the nearest ground-truth shape, in global PCA space;
     `distances` are all the `t_e`; `constrained` the constrained points `b'_e`."""

@@ -3,8 +3,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
+import equinox as eqx
 import jax
 import numpy as np
 
@@ -16,7 +15,7 @@ from ._metrics import accuracy
 CRITERIA = ("holdout", "bic")
 
 
-class PatchChoice(NamedTuple):
+class PatchChoice(eqx.Module):
     """`k` the chosen number of patches; `ks` the candidates; `scores` each candidate's
     score (held-out accuracy error D̂ in %, or the mixture's BIC), lower is better."""
 

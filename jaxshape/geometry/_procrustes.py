@@ -21,8 +21,6 @@ model saw it.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -40,7 +38,7 @@ from .._validation import (
 from ._similarity import AbstractSimilarity, Similarity2D, Similarity3D, estimate_similarity
 
 
-class ProcrustesResult(NamedTuple):
+class ProcrustesResult(eqx.Module):
     """The output of `procrustes`.
 
     - `aligned`: `(E, N, d)` the examples in the common model frame.

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -25,7 +25,7 @@ from ._profiles import (
 )
 
 
-class EdgeEvidence(NamedTuple):
+class EdgeEvidence(eqx.Module):
     """The suggested movement of every landmark and how strongly the image supports it.
 
     - `movement`: `(N, 2)` `dX_i`, from the landmark to the strongest edge along its normal

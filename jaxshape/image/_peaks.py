@@ -13,14 +13,13 @@ index, ties to the first.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
+import equinox as eqx
 import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, Bool, Float
 
 
-class ProfileEdges(NamedTuple):
+class ProfileEdges(eqx.Module):
     """The strongest edge along each of `N` intensity profiles.
 
     - `distance`: `(N,)` signed distance from the profile's centre to the edge, along the

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax import lax
@@ -30,7 +30,7 @@ from .._validation import (
 _HIGHEST = lax.Precision.HIGHEST
 
 
-class KMeansResult(NamedTuple):
+class KMeansResult(eqx.Module):
     """The outcome of `kmeans`.
 
     - `centres`: `(k, D)` the cluster centres (the thesis's exemplars `e_1 ... e_k`).

@@ -19,8 +19,8 @@ Python, one trial at a time.
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -42,7 +42,7 @@ from ._size import bounding_box_size
 RCOND = {2: 1e-6, 3: 1e-3}
 
 
-class AnnotatorResult(NamedTuple):
+class AnnotatorResult(eqx.Module):
     """The output of `annotator`.
 
     **Fields:**
@@ -83,7 +83,8 @@ class AnnotatorResult(NamedTuple):
 def _analyse(shapes, weights):
     """Per trial: each landmark's RMS distance from its mean position after alignment, the
     model size, the mean inter-landmark distance `S̄` and the distance-variance matrix `D`."""
-    aligned, mean, _ = procrustes(shapes, weights)
+    gpa = procrustes(shapes, weights)
+    aligned, mean = gpa.aligned, gpa.mean
     spread = jnp.sqrt(jnp.mean(jnp.sum((aligned - mean) ** 2, axis=-1), axis=0))
     dist, size = _distances(shapes)
     return spread, bounding_box_size(mean), jnp.mean(size), distance_variance(dist, size)
@@ -258,8 +259,9 @@ def annotator_batch(
         bound = np.where(is_base, np.inf, grown[:, None])
         masks = prune_sets(shapes, masks, jnp.asarray(bound, shapes.dtype))
         all_sets = [_sets_of(masks[k], len(all_sets[k])) for k in range(t)]
-    stats = _pairs(shapes, jnp.asarray(_masks(all_sets, n)), RCOND[dim])
-    stats = [np.asarray(s) for s in stats]
+    pairs = _pairs(shapes, jnp.asarray(_masks(all_sets, n)), RCOND[dim])
+    stats = [np.asarray(s) for s in (pairs.pivot, pairs.variability, pairs.angle_sd_deg,
+                                     pairs.size_ratio_dev)]
     return [_structure(shapes[k], all_sets[k], bases[k], [s[k] for s in stats], opts)
             for k in range(t)]
 

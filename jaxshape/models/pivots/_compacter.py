@@ -16,8 +16,7 @@ of one landmark at once (`_candidate_variances`).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
+import equinox as eqx
 import jax
 import numpy as np
 
@@ -27,7 +26,7 @@ from .._mapping import CARTESIAN, CYLINDRICAL, KIND_NAMES, POLAR, SPHERICAL, Hyb
 from ._size import model_size
 
 
-class CompacterResult(NamedTuple):
+class CompacterResult(eqx.Module):
     """The output of `compacter`.
 
     **Fields:**
@@ -138,7 +137,8 @@ def compacter(
         raise ValueError(f"shapes: expected at least {dim + 1} landmarks in {dim}D, got {n}")
     base_threshold = check_positive_float(base_threshold, "base_threshold")
     distance_sd_threshold = check_positive_float(distance_sd_threshold, "distance_sd_threshold")
-    aligned_j, mean, _ = procrustes(shapes, weights)
+    gpa = procrustes(shapes, weights)
+    aligned_j, mean = gpa.aligned, gpa.mean
     aligned = np.asarray(aligned_j, np.float64)
     size = model_size(mean)
 

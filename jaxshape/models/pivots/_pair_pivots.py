@@ -32,8 +32,7 @@ between the frames; in 3D, of the rotation angle about whatever axis).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
@@ -48,7 +47,7 @@ GPA_TOL = 1e-5
 GPA_MAX_ITER = 20
 
 
-class PairPivots(NamedTuple):
+class PairPivots(eqx.Module):
     """Every pair of sets `(a, b)`: its pivot and the three acceptance statistics.
 
     - `pivot`: `(G, G, E, d)` the pivot of each example in global coordinates (eq 3.8).

@@ -7,9 +7,10 @@ from the `jax.random` key only: same key, same image.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
 
 import cv2
+import equinox as eqx
 import numpy as np
 
 from .._validation import ArrayIn, check_positive_float, check_positive_int, numpy_generator
@@ -57,7 +58,7 @@ def _clutter(rng: np.random.Generator, canvas: np.ndarray, count: int, size) -> 
             _fill(canvas, [blob], value, closed=True)
 
 
-class CanvasStyle(NamedTuple):
+class CanvasStyle(eqx.Module):
     """How a synthetic frame is drawn: the grey levels in `[0, 1]` of the surface
     (`background`) and of the object (`foreground`), a Gaussian blur of s.d. `blur` px (0:
     none), additive Gaussian noise of s.d. `noise`, and `clutter` random lines and blobs
@@ -72,16 +73,17 @@ class CanvasStyle(NamedTuple):
 
 
 _DEFAULT_STYLE = CanvasStyle()
+_STYLE_FIELDS = tuple(f.name for f in dataclasses.fields(CanvasStyle))
 
 
 def canvas_style(style: dict, defaults: CanvasStyle = _DEFAULT_STYLE) -> CanvasStyle:
     """A renderer's `**style` keywords over `defaults`, checked: a ValueError naming an
     unknown keyword or a bad value."""
-    unknown = sorted(set(style) - set(CanvasStyle._fields))
+    unknown = sorted(set(style) - set(_STYLE_FIELDS))
     if unknown:
         raise ValueError(f"{', '.join(unknown)}: unexpected keyword; expected one of "
-                         f"{', '.join(CanvasStyle._fields)}")
-    s = defaults._replace(**style)
+                         f"{', '.join(_STYLE_FIELDS)}")
+    s = dataclasses.replace(defaults, **style)
     return CanvasStyle(check_intensity(s.background, "background"),
                        check_intensity(s.foreground, "foreground"),
                        check_positive_float(s.blur, "blur", allow_zero=True),

@@ -45,10 +45,12 @@ OpenCV and NumPy, not jit-able: a few milliseconds a 320x240 frame.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 from typing import NamedTuple
 
 import cv2
+import equinox as eqx
 import numpy as np
 
 from .._validation import ArrayIn, check_positive_int
@@ -235,7 +237,7 @@ def _mask(img: np.ndarray, threshold, open_radius: int, close_radius: int,
     return _Mask((labels == best).astype(np.uint8), t, area, centroids[best].astype(np.float64))
 
 
-class _Options(NamedTuple):
+class _Options(eqx.Module):
     """The silhouette options and their defaults (the module docstring and `extract_silhouette`
     say what each does); the first six are `silhouette_mask`'s."""
 
@@ -250,17 +252,18 @@ class _Options(NamedTuple):
     start_direction: tuple | np.ndarray = (0.0, 1.0)  # a unit ndarray once checked
 
 
-_MASK_OPTIONS = _Options._fields[:6]
+_OPTION_FIELDS = tuple(f.name for f in dataclasses.fields(_Options))
+_MASK_OPTIONS = _OPTION_FIELDS[:6]
 
 
-def _options(options: dict, allowed: tuple = _Options._fields) -> _Options:
+def _options(options: dict, allowed: tuple = _OPTION_FIELDS) -> _Options:
     """`options` over the defaults, checked: a ValueError naming an unknown keyword or a bad
     value."""
     unknown = sorted(set(options) - set(allowed))
     if unknown:
         raise ValueError(f"{', '.join(unknown)}: unexpected keyword; expected one of "
                          f"{', '.join(allowed)}")
-    o = _Options()._replace(**options)
+    o = dataclasses.replace(_Options(), **options)
     if o.entry is not None:
         _check_choice(o.entry, "entry", ENTRY_EDGES + (None,))
     _check_choice(o.channel, "channel", CHANNELS)
@@ -274,8 +277,8 @@ def _options(options: dict, allowed: tuple = _Options._fields) -> _Options:
         raise ValueError(
             f"start_direction: expected a non-zero finite (dx, dy), got {o.start_direction!r}"
         )
-    return o._replace(
-        open_radius=check_positive_int(o.open_radius, "open_radius", minimum=0),
+    return dataclasses.replace(
+        o, open_radius=check_positive_int(o.open_radius, "open_radius", minimum=0),
         close_radius=check_positive_int(o.close_radius, "close_radius", minimum=0),
         min_area=check_positive_int(o.min_area, "min_area"), subpixel=bool(o.subpixel),
         start_direction=direction / np.linalg.norm(direction),

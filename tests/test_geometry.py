@@ -9,6 +9,7 @@ import scipy.spatial
 import skimage.transform
 
 from jaxshape import geometry as g
+from jaxshape.geometry import internal as gi
 
 
 def random_similarity_2d(rng):
@@ -266,16 +267,16 @@ def test_check_similarity2d_names_the_bad_leaf_and_converts_to_float32():
     def raw(t, s, a):  # any leaves, as a user's pytree manipulation can leave them
         return jax.tree.unflatten(tree, [t, s, a])
 
-    assert g.check_similarity2d(pose) is pose  # float32 leaves pass through, not copied
-    checked = g.check_similarity2d(raw(np.array([3.0, 4.0]), np.float64(2.0), 1))
+    assert gi.check_similarity2d(pose) is pose  # float32 leaves pass through, not copied
+    checked = gi.check_similarity2d(raw(np.array([3.0, 4.0]), np.float64(2.0), 1))
     assert all(leaf.dtype == jnp.float32 for leaf in jax.tree.leaves(checked))
     np.testing.assert_array_equal(checked.translation, [3.0, 4.0])
     assert float(checked.angle) == 1.0
-    weak = g.check_similarity2d(raw(jnp.full(2, 3.0), jnp.asarray(2.0), 0.5))
+    weak = gi.check_similarity2d(raw(jnp.full(2, 3.0), jnp.asarray(2.0), 0.5))
     assert jnp.asarray(2.0).weak_type  # what a Python scalar makes; one more compilation
     assert not any(leaf.weak_type for leaf in jax.tree.leaves(weak))
     batch = jax.tree.map(lambda v: jnp.stack([v, v]), pose)
-    assert g.check_similarity2d(batch, "poses", batch=True).scale.shape == (2,)
+    assert gi.check_similarity2d(batch, "poses", batch=True).scale.shape == (2,)
     cases = [
         ((3.0, 4.0), "pose: expected a jaxshape.geometry.Similarity2D"),
         (g.Similarity2D.create((3.0, 4.0), -1.0, 0.0), "pose.scale: expected > 0"),
@@ -287,9 +288,9 @@ def test_check_similarity2d_names_the_bad_leaf_and_converts_to_float32():
     ]
     for bad, match in cases:
         with pytest.raises(ValueError, match=match):
-            g.check_similarity2d(bad)
+            gi.check_similarity2d(bad)
     with pytest.raises(ValueError, match="poses: expected poses with one leading axis"):
-        g.check_similarity2d(pose, "poses", batch=True)
+        gi.check_similarity2d(pose, "poses", batch=True)
     with pytest.raises(ValueError, match=r"poses.angle: expected shape \(2,\)"):
-        g.check_similarity2d(raw(batch.translation, batch.scale, jnp.zeros(3)), "poses",
+        gi.check_similarity2d(raw(batch.translation, batch.scale, jnp.zeros(3)), "poses",
                              batch=True)

@@ -60,7 +60,8 @@ from .._validation import (
     check_positive_float,
     check_positive_int,
 )
-from ..geometry import Similarity2D, check_similarity2d
+from ..geometry import Similarity2D
+from ..geometry.internal import check_similarity2d
 from ..image import ContourMeasure, PackedImage, PreparedImage
 from ..image.internal import check_frames, check_measure
 from ..models import AbstractShapeModel

@@ -50,7 +50,8 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from .._validation import check_positive_float, check_positive_int
-from ..geometry import Similarity2D, check_similarity2d
+from ..geometry import Similarity2D
+from ..geometry.internal import check_similarity2d
 from ..image import ContourMeasure
 from ..image.internal import (
     PackedImage,

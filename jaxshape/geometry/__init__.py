@@ -1,6 +1,5 @@
 """Layer 0: similarity transforms, weighted Procrustes alignment, contour geometry."""
 
-from ._contour import check_parts as check_parts
 from ._contour import contour_normals as contour_normals
 from ._contour import contour_tangents as contour_tangents
 from ._contour import resample_polyline as resample_polyline
@@ -22,6 +21,5 @@ from ._procrustes import tangent_scale as tangent_scale
 from ._similarity import AbstractSimilarity as AbstractSimilarity
 from ._similarity import Similarity2D as Similarity2D
 from ._similarity import Similarity3D as Similarity3D
-from ._similarity import check_similarity2d as check_similarity2d
 from ._similarity import estimate_similarity as estimate_similarity
 from ._similarity import rotation_matrix_3d as rotation_matrix_3d

@@ -12,7 +12,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, check_positive_float, is_tracer
-from ..geometry import check_parts, contour_normals
+from ..geometry import contour_normals
+from ..geometry.internal import check_parts
 from ._peaks import check_polarity as _check_polarity
 from ._peaks import peak_changes
 from ._profiles import (

@@ -46,7 +46,8 @@ from jax import lax
 from jaxtyping import Array, Float
 
 from .._validation import ArrayIn, as_float_array, check_finite, check_positive_float, is_tracer
-from ..geometry import check_parts, contour_normals
+from ..geometry import contour_normals
+from ..geometry.internal import check_parts
 from ._profiles import (
     PackedImage,
     as_packed,

@@ -31,7 +31,8 @@ from .._validation import (
     check_positive_int,
     is_tracer,
 )
-from ..geometry import check_parts, contour_normals
+from ..geometry import contour_normals
+from ..geometry.internal import check_parts
 from ._evidence import EdgeEvidence, _edge_image, _gaussian_taps, _smooth_axis
 from ._evidence import edges_from_profiles as _edges_from_profiles
 from ._fitness import compiled_fitness

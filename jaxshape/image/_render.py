@@ -14,7 +14,7 @@ import equinox as eqx
 import numpy as np
 
 from .._validation import ArrayIn, check_positive_float, check_positive_int, numpy_generator
-from ..geometry import check_parts
+from ..geometry.internal import check_parts
 from ._profiles import check_xy
 
 # Supersampling factor for anti-aliasing, and OpenCV's fixed-point fraction bits: vertices

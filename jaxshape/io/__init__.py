@@ -3,7 +3,6 @@
 `import jaxshape.io` needs only numpy; JAX and equinox load when a model is saved or loaded.
 """
 
-from .._atomic import atomic_path as atomic_path
 from ._asf import AsfShape as AsfShape
 from ._asf import read_asf as read_asf
 from ._imm import ImmHands as ImmHands
